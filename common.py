@@ -39,7 +39,7 @@ from tqdm import tqdm
 ALGORITHMS = ("reinforce", "actor_critic", "a2c", "a2c_entropy")
 TrainFn = Callable[[argparse.Namespace, "Run"], None]
 CSV_COLUMNS = ("episode", "env_steps", "return", "length")
-EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+EXIT_FAILED, EXIT_USAGE = 1, 2
 
 # The logits come from our own networks, and NaNs are caught by Run.log; argument validation of
 # every torch distribution would cost about a tenth of an update.
@@ -314,9 +314,12 @@ class Job:
     def config(self) -> dict:
         config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(self.args).items()}
         config.update(seed=self.seed, algorithm=self.algorithm)
-        for key in ("runs", "workers", "force", "quiet"):  # how to run, not what is computed
+        for key in ("runs", "workers", "force", "quiet"):  # how to run several, not what one computes
             config.pop(key, None)
         return config
+
+
+RUN_ONLY = ("results_dir", "gzip")  # recorded in the JSON, but a run may continue under other values
 
 
 class Interrupted(Exception):
@@ -363,6 +366,7 @@ class Run:
         self._logged = 0
         self._reset_seed: int | None = self.seed  # the first reset seeds the environment
         self._tracked: dict[str, nn.Module | torch.optim.Optimizer] = {}
+        self._parameters: list[torch.Tensor] = []
         self._checkpoint = torch.load(job.path(".ckpt")) if job.path(".ckpt").exists() else None
         self._wall_before = self._checkpoint["wall_seconds"] if self._checkpoint else 0.0
         self._reported_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
@@ -533,14 +537,21 @@ def execute(job: Job, should_stop: Callable[[], bool],
 # Planning and executing runs
 # --------------------------------------------------------------------------------------------------
 def existing_status(job: Job) -> str | None:
-    """``None`` when the job has no files yet, else the status its JSON records."""
+    """``None`` when the job has no files yet, else what stands there: the status its JSON records,
+    or why it cannot be continued."""
     files = [job.path(s) for s in (".json", ".csv", ".csv.gz", ".ckpt")]
     if not any(f.exists() for f in files):
         return None
     try:
-        status = json.loads(job.path(".json").read_text())["status"]
-    except (OSError, ValueError, KeyError):
+        info = json.loads(job.path(".json").read_text())
+        status, config = info["status"], info["config"]
+    except (OSError, ValueError, KeyError, TypeError):
         return "unreadable"
+    changed = sorted(k for k in set(config) | set(job.config())
+                     if k not in RUN_ONLY and config.get(k) != job.config().get(k))
+    if changed:
+        return "a different configuration: " + ", ".join(
+            f"{k} {config.get(k)} there, {job.config().get(k)} now" for k in changed)
     if status == "interrupted" and not job.path(".ckpt").exists():
         return "interrupted without checkpoint"
     return status
@@ -565,7 +576,7 @@ def plan(jobs: list[Job], force: bool) -> tuple[list[Job], list[str], str | None
             todo.append(job)
             notes.append(f"{where}: resuming the interrupted run in {job.folder}")
         else:
-            return [], notes, (f"results for {where} already exist in {job.folder} (status: {status}); "
+            return [], notes, (f"results for {where} already exist in {job.folder} ({status}); "
                                "rerun with --force to replace them, or use another --results-dir")
     return todo, notes, None
 
@@ -644,10 +655,8 @@ def _worker(jobs: mp.Queue, events: mp.Queue) -> None:
         events.put(("done", index, status, error))
 
 
-def run_jobs(jobs: list[Job], workers: int, quiet: bool) -> list[Outcome]:
-    """Execute ``jobs`` in this process (one worker) or in ``workers`` processes."""
-    stop = StopFlag()
-    stop.install()
+def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag) -> list[Outcome]:
+    """Execute ``jobs`` in this process (one worker) or in ``workers`` processes, until ``stop``."""
     progress = Progress(jobs, quiet)
     outcomes: list[Outcome] = []
     try:
@@ -700,7 +709,7 @@ def _run_in_processes(jobs: list[Job], workers: int, stop: StopFlag, progress: P
     return [results[i] for i in sorted(results)]
 
 
-def summarize(outcomes: list[Outcome], interrupted: bool) -> int:
+def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) -> int:
     """Print one line per run that did not complete; return the exit status."""
     for o in outcomes:
         if o.status == "failed":
@@ -710,12 +719,14 @@ def summarize(outcomes: list[Outcome], interrupted: bool) -> int:
             print(f"{o.job.algorithm} seed {o.job.seed}: interrupted at {o.job.path('.csv')}; "
                   "run the same command again to resume", file=sys.stderr)
     if interrupted or any(o.status == "interrupted" for o in outcomes):
-        return EXIT_INTERRUPTED
+        return 128 + (signum or signal.SIGINT)
     return EXIT_FAILED if any(o.status == "failed" for o in outcomes) else 0
 
 
 def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser) -> int:
     """Plan ``jobs`` (skip, resume, refuse to overwrite), run them, and return the exit status."""
+    stop = StopFlag()
+    stop.install()
     todo, notes, error = plan(jobs, args.force)
     if error:
         parser.error(error)
@@ -726,8 +737,8 @@ def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser) ->
             remove_results(job)
     if not todo:
         return 0
-    outcomes = run_jobs(todo, args.workers, args.quiet)
-    return summarize(outcomes, interrupted=len(outcomes) < len(todo))
+    outcomes = run_jobs(todo, args.workers, args.quiet, stop)
+    return summarize(outcomes, interrupted=len(outcomes) < len(todo), signum=stop.signal)
 
 
 def main(train: TrainFn, algorithm: str, description: str, n_step: bool = False,
