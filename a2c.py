@@ -54,5 +54,10 @@ def train(args: argparse.Namespace, run: common.Run) -> None:
                 entropy=entropy.mean().item())
 
 
+def parser() -> common.ArgumentParser:
+    """The command line: the shared flags and the critic's n-step depth."""
+    return common.build_parser("a2c", __doc__, n_step=True)
+
+
 if __name__ == "__main__":
-    common.main(train, "a2c", __doc__, n_step=True)
+    common.main(train, parser())

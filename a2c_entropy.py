@@ -58,5 +58,10 @@ def train(args: argparse.Namespace, run: common.Run) -> None:
                 entropy=entropy.mean().item())
 
 
+def parser() -> common.ArgumentParser:
+    """The command line: the shared flags, the critic's n-step depth and beta."""
+    return common.build_parser("a2c_entropy", __doc__, n_step=True, entropy_coef=ENTROPY_COEF)
+
+
 if __name__ == "__main__":
-    common.main(train, "a2c_entropy", __doc__, n_step=True, entropy_coef=ENTROPY_COEF)
+    common.main(train, parser())

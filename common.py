@@ -31,7 +31,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import scipy.signal
 import torch
 from torch import nn
 from tqdm import tqdm
@@ -86,23 +85,28 @@ class FastPolicy:
         linears = [m for m in policy if isinstance(m, nn.Linear)]
         if not all(isinstance(m, (nn.Linear, nn.ReLU)) for m in policy) or len(linears) < 1:
             raise TypeError("FastPolicy needs an mlp() of Linear layers with ReLU between them")
-        self.layers = [(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in linears]
+        views = [(m.weight.detach().numpy(), m.bias.detach().numpy()) for m in linears]
+        # (weight, bias, zeros) per hidden layer; the zeros make ReLU faster than the scalar 0 does
+        self.hidden = [(w, b, np.zeros_like(b)) for w, b in views[:-1]]
+        self.out_weight, self.out_bias = views[-1]
         self.n_actions = linears[-1].out_features
-        self._hidden = [np.zeros(m.out_features, dtype=np.float32) for m in linears[:-1]]
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """Logits ``(n_actions,)`` of one observation ``(obs_dim,)``; the same as the torch net's."""
         x = obs
-        for (weight, bias), zeros in zip(self.layers[:-1], self._hidden, strict=True):
-            x = weight @ x
+        for weight, bias, zeros in self.hidden:
+            x = np.dot(weight, x)  # np.dot has less call overhead than @ on tiny arrays
             x += bias
-            np.maximum(x, zeros, out=x)  # ReLU; a preallocated zero array is faster than the scalar 0
-        weight, bias = self.layers[-1]
-        return weight @ x + bias
+            np.maximum(x, zeros, out=x)
+        x = np.dot(self.out_weight, x)
+        x += self.out_bias
+        return x
 
     def act(self, obs: np.ndarray, gumbel_noise: np.ndarray) -> int:
         """One action sampled with the given Gumbel noise ``(n_actions,)``."""
-        return int((self.logits(obs) + gumbel_noise).argmax())
+        logits = self.logits(obs)
+        logits += gumbel_noise
+        return int(logits.argmax())
 
 
 # --------------------------------------------------------------------------------------------------
@@ -113,9 +117,11 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
 
     ``rewards``: ``(T,)``; returns ``(T,)`` float64. Nothing is bootstrapped past the last reward.
     """
-    rewards = np.asarray(rewards, dtype=np.float64)
-    # G_t = r_t + gamma * G_{t+1} is a first-order linear filter run backwards in time.
-    return scipy.signal.lfilter([1.0], [1.0, -gamma], rewards[::-1])[::-1].copy()
+    returns, g = [], 0.0
+    for r in reversed(np.asarray(rewards, dtype=np.float64).tolist()):
+        g = r + gamma * g  # G_t = r_t + gamma * G_{t+1}, backwards in time
+        returns.append(g)
+    return np.array(returns[::-1])
 
 
 def n_step_targets(
@@ -166,7 +172,7 @@ class Episode:
         return float(self.rewards.sum())
 
 
-NOISE_BLOCK = 512  # Gumbel noise is drawn this many steps at a time
+NOISE_BLOCK = 128  # Gumbel noise is drawn this many steps at a time
 
 
 def collect_episode(
@@ -203,7 +209,11 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line on stderr and exit status 2."""
+    """An argparse parser whose errors are one line on stderr and exit status 2.
+
+    ``algorithm`` names the results folder of the script the parser belongs to."""
+
+    algorithm = ""
 
     def error(self, message: str):  # noqa: D102
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
@@ -270,6 +280,7 @@ def build_parser(
         parser.add_argument("--entropy-coef", type=nonnegative_float, default=entropy_coef,
                             help="weight beta of the entropy bonus")
     add_run_flags(parser)
+    parser.algorithm = algorithm
     return parser
 
 
@@ -741,11 +752,9 @@ def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser) ->
     return summarize(outcomes, interrupted=len(outcomes) < len(todo), signum=stop.signal)
 
 
-def main(train: TrainFn, algorithm: str, description: str, n_step: bool = False,
-         entropy_coef: float | None = None, argv: list[str] | None = None) -> None:
+def main(train: TrainFn, parser: ArgumentParser) -> None:
     """Entry point of an algorithm script: parse and check the flags, then run the seeds."""
-    parser = build_parser(algorithm, description, n_step=n_step, entropy_coef=entropy_coef)
-    args = parser.parse_args(argv)
+    args = parser.parse_args()
     check_env_id(parser, args.env_id)
-    jobs = [Job(algorithm, train, args, seed) for seed in range(args.seed, args.seed + args.runs)]
+    jobs = [Job(parser.algorithm, train, args, seed) for seed in range(args.seed, args.seed + args.runs)]
     sys.exit(launch(jobs, args, parser))

@@ -44,5 +44,10 @@ def train(args: argparse.Namespace, run: common.Run) -> None:
         run.log(episode, policy_loss=policy_loss.item(), entropy=entropy.mean().item())
 
 
+def parser() -> common.ArgumentParser:
+    """The command line: the shared flags."""
+    return common.build_parser("reinforce", __doc__)
+
+
 if __name__ == "__main__":
-    common.main(train, "reinforce", __doc__)
+    common.main(train, parser())

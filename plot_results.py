@@ -1,0 +1,361 @@
+"""Learning curves and a summary table from the logged runs (the report's Figures 1 and 3-6).
+
+Reads <results-dir>/<env-id>/<algorithm>/seed_*.csv (or .csv.gz) with their seed_*.json, and writes
+to <results-dir>/<env-id>/figures/ by default:
+  figure1_comparison.{png,pdf}    the four algorithms' mean curves with 95% bootstrap bands
+  figure3_reinforce.{png,pdf} ... every run of one algorithm (thin) and their mean (thick)
+  summary.md, summary.csv         final return, steps to reach 475, area under the curve
+
+Each run's episode returns are smoothed by a trailing moving average over --window episodes and put
+on a common grid of environment steps by linear interpolation between episode ends. Runs that did
+not complete are left out of the figures and counted as incomplete in the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gzip
+import io
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+ALGORITHMS = {  # folder: (label, colour of the report, the report's stated final level)
+    "reinforce": ("REINFORCE", "tab:blue", "200-250"),
+    "actor_critic": ("AC", "tab:red", "250-300"),
+    "a2c": ("A2C", "tab:orange", "mid-300s"),
+    "a2c_entropy": ("A2C with entropy", "tab:green", "450-500"),
+}
+FIGURE_NUMBER = {"reinforce": 3, "actor_critic": 4, "a2c": 5, "a2c_entropy": 6}
+FIRST_COLUMNS = ["episode", "env_steps", "return", "length"]
+FINAL_EPISODES = 100  # the final return is the mean of each run's last 100 episodes
+SOLVED = 475.0  # CartPole-v1's threshold: a 100-episode mean of at least 475
+
+
+class ResultsError(Exception):
+    """A results file that cannot be used; the message names it and the problem."""
+
+
+@dataclass
+class RunData:
+    """One completed run: per-episode cumulative steps and returns."""
+
+    path: Path
+    env_steps: np.ndarray  # (E,) int, increasing
+    returns: np.ndarray  # (E,) float
+
+
+@dataclass
+class AlgorithmRuns:
+    name: str
+    runs: list[RunData]
+    incomplete: list[str]  # one reason per run left out
+
+
+# --------------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------------
+def read_csv_text(path: Path) -> str:
+    try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt") as f:
+                return f.read()
+        return path.read_text()
+    except (OSError, EOFError, UnicodeDecodeError) as exc:
+        raise ResultsError(f"{path}: cannot be read ({exc})") from None
+
+
+def parse_run_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check a run's CSV and return its (episode, env_steps, return) columns."""
+    text = read_csv_text(path)
+    if not text.strip():
+        raise ResultsError(f"{path}: empty file")
+    if not text.endswith("\n"):
+        raise ResultsError(f"{path}: the last line is cut off (truncated file)")
+    rows = list(csv.reader(io.StringIO(text)))
+    header = rows[0]
+    if header[:4] != FIRST_COLUMNS:
+        raise ResultsError(f"{path}: header starts {header[:4]}, expected {FIRST_COLUMNS}")
+    if len(rows) < 2:
+        raise ResultsError(f"{path}: no episodes")
+    data = np.full((len(rows) - 1, 4), np.nan)
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ResultsError(f"{path}: line {i} has {len(row)} fields, the header {len(header)}")
+        try:
+            data[i - 2] = [float(x) for x in row[:4]]
+        except ValueError:
+            raise ResultsError(f"{path}: line {i} has a value that is not a number: {row[:4]}") from None
+    episode, steps, returns, length = data.T
+    if not np.all(np.isfinite(data)):
+        raise ResultsError(f"{path}: a value is not finite")
+    if not np.array_equal(episode, np.arange(1, len(episode) + 1)):
+        raise ResultsError(f"{path}: episodes are not numbered 1, 2, 3, ...")
+    bad = np.flatnonzero(steps != np.cumsum(length))
+    if bad.size:
+        raise ResultsError(f"{path}: line {bad[0] + 2}: env_steps is not the running sum of lengths")
+    return episode, steps, returns
+
+
+def load_algorithm(folder: Path) -> AlgorithmRuns:
+    """Every seed of one algorithm: completed runs checked and read, the others only counted."""
+    runs, incomplete = [], []
+    jsons = sorted(folder.glob("seed_*.json"), key=lambda p: int(p.stem.split("_")[1]))
+    csvs = {p.name.split(".")[0] for p in folder.glob("seed_*.csv*") if not p.name.endswith(".tmp")}
+    for stem in sorted(csvs - {p.stem for p in jsons}):
+        incomplete.append(f"{stem}: no JSON beside the CSV")
+    for meta in jsons:
+        try:
+            info = json.loads(meta.read_text())
+            status, total = info["status"], int(info["config"]["total_steps"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ResultsError(f"{meta}: unreadable run description ({exc})") from None
+        if status != "completed":
+            incomplete.append(f"{meta.stem}: {status}")
+            continue
+        candidates = [meta.with_suffix(".csv"), meta.with_suffix(".csv.gz")]
+        path = next((p for p in candidates if p.exists()), None)
+        if path is None:
+            raise ResultsError(f"{meta}: says completed but there is no {meta.stem}.csv or .csv.gz")
+        _, steps, returns = parse_run_csv(path)
+        if steps[-1] < total:
+            incomplete.append(f"{meta.stem}: stops at {int(steps[-1])} of {total} steps")
+            continue
+        runs.append(RunData(path, steps.astype(np.int64), returns))
+    return AlgorithmRuns(folder.name, runs, incomplete)
+
+
+def load_results(results_dir: Path, env_id: str, algorithms: list[str]) -> list[AlgorithmRuns]:
+    root = results_dir / env_id
+    if not root.is_dir():
+        raise ResultsError(f"{root}: no such results folder")
+    found = [load_algorithm(root / a) for a in algorithms if (root / a).is_dir()]
+    if not found:
+        raise ResultsError(f"{root}: no runs of {', '.join(algorithms)}")
+    return found
+
+
+# --------------------------------------------------------------------------------------------------
+# Statistics
+# --------------------------------------------------------------------------------------------------
+def smooth(returns: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average ``(E,)``: entry i is the mean of episodes max(0, i-window+1) .. i."""
+    cumsum = np.concatenate([[0.0], np.cumsum(returns)])
+    i = np.arange(1, len(returns) + 1)
+    start = np.maximum(0, i - window)
+    return (cumsum[i] - cumsum[start]) / (i - start)
+
+
+def on_grid(run: RunData, grid: np.ndarray, window: int) -> np.ndarray:
+    """The run's smoothed return at each grid step ``(G,)``, interpolated between episode ends."""
+    return np.interp(grid, run.env_steps, smooth(run.returns, window))
+
+
+def mean_and_ci(samples: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over axis 0 and a 95% percentile-bootstrap interval over runs (rows).
+
+    ``samples``: ``(runs, ...)``. With one run the interval is the mean itself."""
+    samples = np.asarray(samples, dtype=float)
+    mean = samples.mean(axis=0)
+    if len(samples) < 2:
+        return mean, mean.copy(), mean.copy()
+    res = stats.bootstrap((samples,), np.mean, axis=0, n_resamples=2000, method="percentile",
+                          confidence_level=0.95, rng=np.random.default_rng(seed), vectorized=True)
+    low, high = res.confidence_interval
+    # every resample of identical values is that value
+    return mean, np.where(np.isnan(low), mean, low), np.where(np.isnan(high), mean, high)
+
+
+def steps_to_threshold(run: RunData, threshold: float = SOLVED, episodes: int = FINAL_EPISODES) -> float:
+    """Env steps at which the mean of the last ``episodes`` episodes first reaches ``threshold``
+    (``inf`` if it never does)."""
+    if len(run.returns) < episodes:
+        return float("inf")
+    cumsum = np.concatenate([[0.0], np.cumsum(run.returns)])
+    means = (cumsum[episodes:] - cumsum[:-episodes]) / episodes  # episodes k-99 .. k
+    hit = np.flatnonzero(means >= threshold)
+    return float(run.env_steps[hit[0] + episodes - 1]) if hit.size else float("inf")
+
+
+@dataclass
+class Summary:
+    name: str
+    runs: int
+    incomplete: int
+    final: tuple[float, float, float]  # mean, CI low, CI high
+    median_steps_to_solve: float
+    never_solved: int
+    auc: tuple[float, float, float]
+
+
+def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int) -> Summary:
+    nan3 = (float("nan"),) * 3
+    if not alg.runs:
+        return Summary(alg.name, 0, len(alg.incomplete), nan3, float("nan"), 0, nan3)
+    final = np.array([r.returns[-FINAL_EPISODES:].mean() for r in alg.runs])
+    auc = np.array([on_grid(r, grid, window).mean() for r in alg.runs])
+    solve = np.array([steps_to_threshold(r) for r in alg.runs])
+    return Summary(alg.name, len(alg.runs), len(alg.incomplete),
+                   tuple(float(x) for x in mean_and_ci(final)), float(np.median(solve)),
+                   int(np.isinf(solve).sum()), tuple(float(x) for x in mean_and_ci(auc)))
+
+
+# --------------------------------------------------------------------------------------------------
+# Output
+# --------------------------------------------------------------------------------------------------
+def label(name: str) -> str:
+    return ALGORITHMS.get(name, (name,))[0]
+
+
+def colour(name: str) -> str | None:
+    return ALGORITHMS.get(name, (None, None))[1]
+
+
+def plot(algorithms: list[AlgorithmRuns], grid: np.ndarray, window: int, out_dir: Path,
+         formats: list[str], env_id: str) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+
+    def save(fig, stem: str) -> None:
+        for fmt in formats:
+            path = out_dir / f"{stem}.{fmt}"
+            fig.savefig(path, dpi=150, bbox_inches="tight")
+            written.append(path)
+        plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for alg in algorithms:
+        if not alg.runs:
+            continue
+        curves = np.stack([on_grid(r, grid, window) for r in alg.runs])
+        mean, low, high = mean_and_ci(curves)
+        ax.plot(grid, mean, color=colour(alg.name), label=f"{label(alg.name)} ({len(alg.runs)} runs)")
+        ax.fill_between(grid, low, high, color=colour(alg.name), alpha=0.2, linewidth=0)
+    style(ax, f"{env_id}: mean over runs, 95% bootstrap CI; {window}-episode moving average")
+    save(fig, "figure1_comparison")
+
+    for alg in algorithms:
+        if not alg.runs:
+            continue
+        fig, ax = plt.subplots(figsize=(8, 5))
+        curves = np.stack([on_grid(r, grid, window) for r in alg.runs])
+        for curve in curves:
+            ax.plot(grid, curve, color=colour(alg.name), alpha=0.35, linewidth=0.8)
+        ax.plot(grid, curves.mean(axis=0), color=colour(alg.name), linewidth=2.5,
+                label=f"{label(alg.name)}: mean of {len(alg.runs)} runs")
+        style(ax, f"{env_id}: {label(alg.name)}, each run and their mean; {window}-episode moving average")
+        save(fig, f"figure{FIGURE_NUMBER.get(alg.name, 9)}_{alg.name}")
+    return written
+
+
+def style(ax, title: str) -> None:
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("smoothed episode return")
+    ax.set_title(title, fontsize=10)
+    ax.set_ylim(0, 520)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+
+
+def fmt_ci(values: tuple[float, float, float], digits: int = 1) -> str:
+    mean, low, high = values
+    return "-" if np.isnan(mean) else f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def fmt_steps(steps: float) -> str:
+    return "never" if np.isinf(steps) else ("-" if np.isnan(steps) else f"{steps:,.0f}")
+
+
+def write_summary(summaries: list[Summary], out_dir: Path, window: int) -> list[Path]:
+    md = out_dir / "summary.md"
+    lines = [
+        f"| algorithm | runs (incomplete) | final return, mean [95% CI] | steps to 100-episode mean "
+        f"{SOLVED:.0f}, median (runs never) | AUC: mean smoothed return over steps [95% CI] "
+        "| the report's level |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for s in summaries:
+        lines.append(f"| {label(s.name)} | {s.runs} ({s.incomplete}) | {fmt_ci(s.final)} "
+                     f"| {fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs}) | {fmt_ci(s.auc)} "
+                     f"| {ALGORITHMS.get(s.name, ('', '', '-'))[2]} |")
+    lines.append("")
+    lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} episodes, then over runs. "
+                 f"AUC and curves use a {window}-episode moving average.")
+    md.write_text("\n".join(lines) + "\n")
+    path = out_dir / "summary.csv"
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["algorithm", "runs", "incomplete", "final_return_mean", "final_return_ci_low",
+                         "final_return_ci_high", "steps_to_475_median", "runs_never_475", "auc_mean",
+                         "auc_ci_low", "auc_ci_high", "report_level"])
+        for s in summaries:
+            writer.writerow([s.name, s.runs, s.incomplete, *(f"{x:.3f}" for x in s.final),
+                             s.median_steps_to_solve, s.never_solved, *(f"{x:.3f}" for x in s.auc),
+                             ALGORITHMS.get(s.name, ("", "", ""))[2]])
+    return [md, path]
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from common import ArgumentParser, HelpFormatter
+
+    parser = ArgumentParser(prog="plot_results.py", description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--results-dir", type=Path, default=Path("results"), help="root of the results")
+    parser.add_argument("--env-id", default="CartPole-v1", help="environment whose runs to plot")
+    parser.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS),
+                        help="algorithm folders to read, in this order")
+    parser.add_argument("--window", type=positive_int, default=50,
+                        help="moving-average window, in episodes")
+    parser.add_argument("--grid-points", type=positive_int, default=500,
+                        help="points of the common grid of environment steps")
+    parser.add_argument("--out-dir", type=Path, default=None,
+                        help="where to write (default: <results-dir>/<env-id>/figures)")
+    parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
+                        help="figure file formats")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        algorithms = load_results(args.results_dir, args.env_id, args.algorithms)
+    except ResultsError as exc:
+        print(f"plot_results.py: error: {exc}", file=sys.stderr)
+        return 1
+    complete = [a for a in algorithms if a.runs]
+    if not complete:
+        print(f"plot_results.py: error: no completed runs under {args.results_dir / args.env_id}",
+              file=sys.stderr)
+        return 1
+    total = int(min(r.env_steps[-1] for a in complete for r in a.runs))
+    grid = np.linspace(0, total, args.grid_points)
+    out_dir = args.out_dir or args.results_dir / args.env_id / "figures"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summaries = [summarize(a, grid, args.window) for a in algorithms]
+    written = plot(algorithms, grid, args.window, out_dir, args.formats, args.env_id)
+    written += write_summary(summaries, out_dir, args.window)
+    for a in algorithms:
+        for reason in a.incomplete:
+            print(f"{a.name}: left out, {reason}", file=sys.stderr)
+    print(f"wrote {len(written)} files to {out_dir}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

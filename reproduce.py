@@ -1,0 +1,48 @@
+"""Reproduce the report: the four algorithms with their seeds, then the figures and the summary.
+
+    python reproduce.py                       # 4 algorithms x 5 runs x 1M steps, then plot_results
+    python reproduce.py --total-steps 100000  # a quicker, smaller version
+
+Every run is an ordinary run of its script with the report's defaults (the same files, the same
+rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
+executed by --workers processes behind one progress bar. CSVs are gzipped when their run completes.
+"""
+
+import sys
+
+import a2c
+import a2c_entropy
+import actor_critic
+import common
+import plot_results
+import reinforce
+
+SCRIPTS = (reinforce, actor_critic, a2c, a2c_entropy)
+
+
+def main() -> None:
+    parser = common.ArgumentParser(prog="reproduce.py", description=__doc__,
+                                   formatter_class=common.HelpFormatter)
+    parser.add_argument("--total-steps", type=common.positive_int, default=1_000_000,
+                        help="environment steps per run")
+    parser.add_argument("--runs", type=common.positive_int, default=5, help="seeded runs per algorithm")
+    parser.add_argument("--seed", type=common.seed_int, default=42, help="seed of the first run")
+    common.add_run_flags(parser)
+    args = parser.parse_args()
+    args.gzip = True
+    flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
+             "--results-dir", str(args.results_dir), "--gzip"]
+    jobs = []
+    for script in SCRIPTS:
+        script_parser = script.parser()
+        script_args = script_parser.parse_args(flags)
+        jobs += [common.Job(script_parser.algorithm, script.train, script_args, seed)
+                 for seed in range(args.seed, args.seed + args.runs)]
+    status = common.launch(jobs, args, parser)
+    if status == 0:
+        status = plot_results.main(["--results-dir", str(args.results_dir)])
+    sys.exit(status)
+
+
+if __name__ == "__main__":
+    main()
