@@ -513,6 +513,18 @@ class Run:
         torch.set_rng_state(state["torch_rng"])
 
 
+def replace_block(path: Path, name: str, text: str) -> None:
+    """Replace what stands between ``<!-- name:start -->`` and ``<!-- name:end -->`` in ``path``
+    (a README whose tables are generated, not typed)."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    content = path.read_text()
+    if start not in content or end not in content:
+        raise ValueError(f"{path} has no {start} ... {end} block")
+    head, rest = content.split(start, 1)
+    _, tail = rest.split(end, 1)
+    path.write_text(f"{head}{start}\n{text.rstrip()}\n{end}{tail}")
+
+
 def gzip_file(path: Path) -> None:
     """Replace ``path`` by ``path.gz`` (written atomically)."""
     import gzip

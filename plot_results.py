@@ -327,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="where to write (default: <results-dir>/<env-id>/figures)")
     parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
                         help="figure file formats")
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also put the summary table into this file's <!-- summary --> block")
     return parser
 
 
@@ -350,6 +352,10 @@ def main(argv: list[str] | None = None) -> int:
     summaries = [summarize(a, grid, args.window) for a in algorithms]
     written = plot(algorithms, grid, args.window, out_dir, args.formats, args.env_id)
     written += write_summary(summaries, out_dir, args.window)
+    if args.readme is not None:
+        from common import replace_block
+
+        replace_block(args.readme, "summary", (out_dir / "summary.md").read_text())
     for a in algorithms:
         for reason in a.incomplete:
             print(f"{a.name}: left out, {reason}", file=sys.stderr)

@@ -6,9 +6,11 @@
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
 rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
 executed by --workers processes behind one progress bar. CSVs are gzipped when their run completes.
+With the default --results-dir, the summary table in README.md is regenerated too.
 """
 
 import sys
+from pathlib import Path
 
 import a2c
 import a2c_entropy
@@ -40,7 +42,10 @@ def main() -> None:
                  for seed in range(args.seed, args.seed + args.runs)]
     status = common.launch(jobs, args, parser)
     if status == 0:
-        status = plot_results.main(["--results-dir", str(args.results_dir)])
+        root = Path(__file__).resolve().parent
+        in_repo = args.results_dir.resolve() == root / "results"
+        readme = ["--readme", str(root / "README.md")] if in_repo else []
+        status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     sys.exit(status)
 
 

@@ -111,24 +111,32 @@ def main() -> None:
     parser.add_argument("--reference-steps", type=int, default=20_000, help="steps of the reference")
     parser.add_argument("--seed", type=int, default=42)
     parser.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also put the table into this file's <!-- benchmark --> block")
     args = parser.parse_args()
     if args.steps < args.reference_steps:
         parser.error("--steps must be at least --reference-steps")
 
-    print(f"# {cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}; one core, "
-          f"one torch thread; project {args.steps:,} steps, reference {args.reference_steps:,} steps")
-    print("| algorithm | project steps/s | reference steps/s | ratio | ratio, same first steps "
-          "| collecting (project / reference) | peak RSS MB (project / reference) |")
-    print("| --- | ---: | ---: | ---: | ---: | --- | --- |")
+    lines = [f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}; one core, one "
+             f"torch thread; project {args.steps:,} steps, reference {args.reference_steps:,} steps.", "",
+             "| algorithm | project steps/s | reference steps/s | ratio | ratio, same first steps "
+             "| collecting (project / reference) | peak RSS MB (project / reference) |",
+             "| --- | ---: | ---: | ---: | ---: | --- | --- |"]
+    print("\n".join(lines), flush=True)
     for algorithm in args.algorithms:
         ours = in_fresh_process(measure_project, algorithm, args.steps, args.seed, args.reference_steps)
         ref = in_fresh_process(measure_reference, algorithm, args.reference_steps, args.seed)
         ours_rate, ref_rate = ours["steps"] / ours["seconds"], ref["steps"] / ref["seconds"]
         phase_rate = ours["phase_steps"] / ours["phase_seconds"]
-        print(f"| {algorithm} | {ours_rate:,.0f} | {ref_rate:,.0f} | {ours_rate / ref_rate:.1f}x "
-              f"| {phase_rate / ref_rate:.1f}x | {ours['collect_s'] / ours['seconds']:.0%} / "
-              f"{ref['collect_s'] / ref['seconds']:.0%} | {ours['peak_mb']:.0f} / {ref['peak_mb']:.0f} |",
-              flush=True)
+        collect = f"{ours['collect_s'] / ours['seconds']:.0%} / {ref['collect_s'] / ref['seconds']:.0%}"
+        memory = f"{ours['peak_mb']:.0f} / {ref['peak_mb']:.0f}"
+        lines.append(f"| {algorithm} | {ours_rate:,.0f} | {ref_rate:,.0f} | {ours_rate / ref_rate:.1f}x "
+                     f"| {phase_rate / ref_rate:.1f}x | {collect} | {memory} |")
+        print(lines[-1], flush=True)
+    if args.readme is not None:
+        import common
+
+        common.replace_block(args.readme, "benchmark", "\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,147 @@
+"""plot_results on synthetic runs whose statistics are known by construction, and end to end."""
+
+import csv
+import gzip
+import json
+
+import numpy as np
+import pytest
+from helpers import run_script
+
+import plot_results as pr
+
+
+def write_run(root, algorithm, seed, returns, total_steps, status="completed", gz=False):
+    """A run in the scripts' format; CartPole-like: each episode's length equals its return."""
+    folder = root / "CartPole-v1" / algorithm
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = ["episode,env_steps,return,length,policy_loss,wall_seconds"]
+    steps = 0
+    for i, r in enumerate(returns, start=1):
+        steps += int(r)
+        lines.append(f"{i},{steps},{r},{int(r)},0.5,{i * 0.01:.3f}")
+    text = "\n".join(lines) + "\n"
+    if gz:
+        with gzip.open(folder / f"seed_{seed}.csv.gz", "wt") as f:
+            f.write(text)
+    else:
+        (folder / f"seed_{seed}.csv").write_text(text)
+    info = {"status": status, "config": {"total_steps": total_steps}, "env_steps": steps}
+    (folder / f"seed_{seed}.json").write_text(json.dumps(info))
+    return folder
+
+
+def test_smooth_is_a_trailing_mean():
+    np.testing.assert_allclose(pr.smooth(np.array([1.0, 2.0, 3.0, 4.0]), 2), [1.0, 1.5, 2.5, 3.5])
+    np.testing.assert_allclose(pr.smooth(np.array([1.0, 2.0, 3.0, 4.0]), 10), [1.0, 1.5, 2.0, 2.5])
+
+
+def test_grid_interpolates_between_episode_ends():
+    run = pr.RunData(None, np.array([10, 20, 30]), np.array([0.0, 10.0, 20.0]))
+    np.testing.assert_allclose(pr.on_grid(run, np.array([0, 10, 15, 20, 25, 30]), window=1),
+                               [0, 0, 5, 10, 15, 20])
+
+
+def test_bootstrap_interval_of_two_runs_spans_them():
+    # resampling two runs gives means 0, 5 or 10 with probabilities 1/4, 1/2, 1/4
+    mean, low, high = pr.mean_and_ci(np.array([[0.0, 7.0], [10.0, 7.0]]))
+    np.testing.assert_allclose(mean, [5.0, 7.0])
+    np.testing.assert_allclose(low, [0.0, 7.0])
+    np.testing.assert_allclose(high, [10.0, 7.0])
+
+
+def test_bootstrap_interval_is_inside_the_range_and_around_the_mean():
+    samples = np.random.default_rng(0).normal(100, 10, size=(40, 1))
+    mean, low, high = pr.mean_and_ci(samples)
+    sem = samples.std(ddof=1) / np.sqrt(40)
+    assert low[0] < mean[0] < high[0]
+    assert high[0] - low[0] == pytest.approx(2 * 1.96 * sem, rel=0.25)
+
+
+def test_steps_to_threshold_by_construction():
+    # 50 episodes of 100, then 500s: episodes 45..144 hold six 100s, mean (6*100 + 94*500)/100 = 476
+    returns = np.array([100.0] * 50 + [500.0] * 120)
+    run = pr.RunData(None, np.cumsum(returns).astype(int), returns)
+    assert pr.steps_to_threshold(run) == 50 * 100 + 94 * 500
+    never = pr.RunData(None, np.cumsum(returns[:60]).astype(int), returns[:60])
+    assert pr.steps_to_threshold(never) == float("inf")
+
+
+def read_summary(out_dir):
+    with (out_dir / "summary.csv").open() as f:
+        return {row["algorithm"]: row for row in csv.DictReader(f)}
+
+
+def test_summary_and_figures_from_known_runs(tmp_path):
+    write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
+    write_run(tmp_path, "a2c", 1, [300.0] * 20, 6000, gz=True)  # gzipped CSVs are read too
+    write_run(tmp_path, "reinforce", 0, [50.0] * 130, 6000)
+    out = tmp_path / "figs"
+    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--window", "5"]) == 0
+    summary = read_summary(out)
+    assert set(summary) == {"reinforce", "a2c"}
+    assert float(summary["a2c"]["final_return_mean"]) == pytest.approx(200.0)
+    assert float(summary["a2c"]["auc_mean"]) == pytest.approx(200.0)
+    assert float(summary["reinforce"]["final_return_mean"]) == pytest.approx(50.0)
+    assert summary["a2c"]["runs"] == "2" and summary["a2c"]["runs_never_475"] == "2"
+    for name in ("figure1_comparison", "figure3_reinforce", "figure5_a2c"):
+        assert (out / f"{name}.png").stat().st_size > 1000 and (out / f"{name}.pdf").exists()
+    assert "A2C" in (out / "summary.md").read_text()
+
+
+def test_incomplete_runs_are_left_out_and_counted(tmp_path):
+    write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
+    write_run(tmp_path, "a2c", 1, [500.0] * 5, 6000, status="interrupted")
+    write_run(tmp_path, "a2c", 2, [500.0] * 5, 6000, status="completed")  # stops short of 6000
+    out = tmp_path / "figs"
+    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out)]) == 0
+    row = read_summary(out)["a2c"]
+    assert row["runs"] == "1" and row["incomplete"] == "2"
+    assert float(row["final_return_mean"]) == pytest.approx(100.0)  # the 500s are not in it
+
+
+@pytest.mark.parametrize("damage, problem", [
+    (lambda text: text[:-5], "cut off"),
+    (lambda text: "", "empty"),
+    (lambda text: text.replace("\n3,300,", "\n3,301,"), "running sum"),
+    (lambda text: text.replace("\n2,200,100.0,", "\n2,200,abc,"), "not a number"),
+    (lambda text: text.replace("episode,env_steps", "ep,steps"), "header"),
+])
+def test_malformed_csv_stops_with_file_and_problem(tmp_path, capsys, damage, problem):
+    folder = write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
+    path = folder / "seed_0.csv"
+    path.write_text(damage(path.read_text()))
+    out = tmp_path / "figs"
+    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert str(path) in err and problem in err
+    assert not out.exists()  # no figure from a damaged run
+
+
+def test_missing_results_dir_is_an_error(tmp_path, capsys):
+    assert pr.main(["--results-dir", str(tmp_path / "nowhere")]) == 1
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_end_to_end_two_algorithms_then_plot(tmp_path):
+    for script in ("reinforce.py", "a2c.py"):
+        result = run_script(script, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
+                            "--quiet", "--gzip")
+        assert result.returncode == 0, result.stderr
+    result = run_script("plot_results.py", "--results-dir", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    figures = tmp_path / "CartPole-v1" / "figures"
+    summary = read_summary(figures)
+    assert set(summary) == {"reinforce", "a2c"} and summary["a2c"]["runs"] == "2"
+    assert (figures / "figure1_comparison.png").exists() and (figures / "figure5_a2c.pdf").exists()
+
+
+def test_readme_block_is_replaced_by_the_generated_summary(tmp_path):
+    write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- summary:start -->\nold table\n<!-- summary:end -->\nrest\n")
+    out = tmp_path / "figs"
+    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old table" not in text and (out / "summary.md").read_text().strip() in text
+    assert text.startswith("intro\n") and text.endswith("rest\n")
