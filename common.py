@@ -35,7 +35,6 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-ALGORITHMS = ("reinforce", "actor_critic", "a2c", "a2c_entropy")
 TrainFn = Callable[[argparse.Namespace, "Run"], None]
 CSV_COLUMNS = ("episode", "env_steps", "return", "length")
 EXIT_FAILED, EXIT_USAGE = 1, 2
@@ -570,11 +569,12 @@ def existing_status(job: Job) -> str | None:
         status, config = info["status"], info["config"]
     except (OSError, ValueError, KeyError, TypeError):
         return "unreadable"
-    changed = sorted(k for k in set(config) | set(job.config())
-                     if k not in RUN_ONLY and config.get(k) != job.config().get(k))
+    wanted = job.config()
+    changed = sorted(k for k in set(config) | set(wanted)
+                     if k not in RUN_ONLY and config.get(k) != wanted.get(k))
     if changed:
         return "a different configuration: " + ", ".join(
-            f"{k} {config.get(k)} there, {job.config().get(k)} now" for k in changed)
+            f"{k} {config.get(k)} there, {wanted.get(k)} now" for k in changed)
     if status == "interrupted" and not job.path(".ckpt").exists():
         return "interrupted without checkpoint"
     return status
@@ -624,9 +624,6 @@ class Progress:
     def run_finished(self) -> None:
         self.done += 1
         self._postfix()
-
-    def note(self, text: str) -> None:
-        tqdm.write(text, file=sys.stderr)
 
     def _postfix(self) -> None:
         mean = f"{np.mean(self.returns):.1f}" if self.returns else "-"

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-ALGORITHMS = ("reinforce", "actor_critic", "a2c", "a2c_entropy")
+from plot_results import ALGORITHMS  # noqa: E402  (the algorithm folders, in the report's order)
 
 
 def _prepare() -> None:
