@@ -232,22 +232,20 @@ def plot(algorithms: list[AlgorithmRuns], grid: np.ndarray, window: int, out_dir
             written.append(path)
         plt.close(fig)
 
+    complete = [a for a in algorithms if a.runs]
+    curves_of = {a.name: np.stack([on_grid(r, grid, window) for r in a.runs]) for a in complete}
+
     fig, ax = plt.subplots(figsize=(8, 5))
-    for alg in algorithms:
-        if not alg.runs:
-            continue
-        curves = np.stack([on_grid(r, grid, window) for r in alg.runs])
-        mean, low, high = mean_and_ci(curves)
+    for alg in complete:
+        mean, low, high = mean_and_ci(curves_of[alg.name])
         ax.plot(grid, mean, color=colour(alg.name), label=f"{label(alg.name)} ({len(alg.runs)} runs)")
         ax.fill_between(grid, low, high, color=colour(alg.name), alpha=0.2, linewidth=0)
     style(ax, f"{env_id}: mean over runs, 95% bootstrap CI; {window}-episode moving average")
     save(fig, "figure1_comparison")
 
-    for alg in algorithms:
-        if not alg.runs:
-            continue
+    for alg in complete:
         fig, ax = plt.subplots(figsize=(8, 5))
-        curves = np.stack([on_grid(r, grid, window) for r in alg.runs])
+        curves = curves_of[alg.name]
         for curve in curves:
             ax.plot(grid, curve, color=colour(alg.name), alpha=0.35, linewidth=0.8)
         ax.plot(grid, curves.mean(axis=0), color=colour(alg.name), linewidth=2.5,
@@ -304,15 +302,8 @@ def write_summary(summaries: list[Summary], out_dir: Path, window: int) -> list[
     return [md, path]
 
 
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
-    from common import ArgumentParser, HelpFormatter
+    from common import ArgumentParser, HelpFormatter, positive_int
 
     parser = ArgumentParser(prog="plot_results.py", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--results-dir", type=Path, default=Path("results"), help="root of the results")

@@ -31,7 +31,6 @@ def main() -> None:
     parser.add_argument("--seed", type=common.seed_int, default=42, help="seed of the first run")
     common.add_run_flags(parser)
     args = parser.parse_args()
-    args.gzip = True
     flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
              "--results-dir", str(args.results_dir), "--gzip"]
     jobs = []
