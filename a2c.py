@@ -50,7 +50,7 @@ def train(args: argparse.Namespace, run: common.Run) -> None:
         optimizer.zero_grad()
         (policy_loss + value_loss).backward()
         optimizer.step()
-        run.log(episode, policy_loss=policy_loss.item(), value_loss=value_loss.item(),
+        run.log(policy_loss=policy_loss.item(), value_loss=value_loss.item(),
                 entropy=entropy.mean().item())
 
 

@@ -1,7 +1,7 @@
-"""What the four policy-gradient scripts share.
+"""What the algorithm scripts (the four policy-gradient methods and DQN) share.
 
 - networks: ``mlp``, ``policy_network``, ``value_network`` and ``FastPolicy`` (a NumPy copy-free view
-  of the policy, used only to sample actions while collecting an episode);
+  of a policy or Q-network, used only to choose actions while stepping the environment);
 - return helpers: ``discounted_returns`` and ``n_step_targets`` (NumPy arrays in and out);
 - ``collect_episode``: one whole episode with the current policy;
 - the shared command line (``build_parser``) and ``main``, which checks the flags, plans the runs
@@ -69,7 +69,8 @@ def value_network(obs_dim: int, hidden_size: int) -> nn.Sequential:
 
 
 class FastPolicy:
-    """Samples actions from a ReLU ``mlp`` policy with NumPy, one observation at a time.
+    """Evaluates a ReLU ``mlp`` (a policy or a Q-network) with NumPy, one observation at a time,
+    and samples a policy's actions.
 
     Why: a torch forward per environment step costs more than the step itself, and keeping its
     autograd graph costs more again. The update recomputes the log-probabilities of the whole episode
@@ -90,8 +91,9 @@ class FastPolicy:
         self.out_weight, self.out_bias = views[-1]
         self.n_actions = linears[-1].out_features
 
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        """Logits ``(n_actions,)`` of one observation ``(obs_dim,)``; the same as the torch net's."""
+    def outputs(self, obs: np.ndarray) -> np.ndarray:
+        """The torch net's outputs ``(n_actions,)`` for one observation ``(obs_dim,)``: a policy's
+        logits, a Q-network's action values."""
         x = obs
         for weight, bias, zeros in self.hidden:
             x = np.dot(weight, x)  # np.dot has less call overhead than @ on tiny arrays
@@ -103,7 +105,7 @@ class FastPolicy:
 
     def act(self, obs: np.ndarray, gumbel_noise: np.ndarray) -> int:
         """One action sampled with the given Gumbel noise ``(n_actions,)``."""
-        logits = self.logits(obs)
+        logits = self.outputs(obs)
         logits += gumbel_noise
         return int(logits.argmax())
 
@@ -210,9 +212,15 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line on stderr and exit status 2.
 
-    ``algorithm`` names the results folder of the script the parser belongs to."""
+    ``algorithm`` names the script the parser belongs to and, unless ``variant`` names it from the
+    flags (DQN's four variants, for example), the results folder of its runs."""
 
     algorithm = ""
+    variant: Callable[[argparse.Namespace], str] | None = None
+
+    def results_name(self, args: argparse.Namespace) -> str:
+        """The folder under ``<results-dir>/<env-id>/`` that holds the runs of these flags."""
+        return self.variant(args) if self.variant is not None else self.algorithm
 
     def error(self, message: str):  # noqa: D102
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
@@ -234,8 +242,9 @@ def _checked(kind: type, allowed: str, ok: Callable[[float], bool]) -> Callable[
 positive_int = _checked(int, "an integer >= 1", lambda v: v >= 1)
 positive_float = _checked(float, "a number > 0", lambda v: v > 0 and math.isfinite(v))
 nonnegative_float = _checked(float, "a number >= 0", lambda v: v >= 0 and math.isfinite(v))
-discount = _checked(float, "a number in (0, 1]", lambda v: 0 < v <= 1)
-seed_int = _checked(int, "an integer >= 0", lambda v: v >= 0)
+nonnegative_int = _checked(int, "an integer >= 0", lambda v: v >= 0)
+unit_interval = _checked(float, "a number in (0, 1]", lambda v: 0 < v <= 1)
+probability = _checked(float, "a number in [0, 1]", lambda v: 0 <= v <= 1)
 
 
 def add_run_flags(parser: argparse.ArgumentParser) -> None:
@@ -253,7 +262,8 @@ def add_run_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser(
-    algorithm: str, description: str, n_step: bool = False, entropy_coef: float | None = None
+    algorithm: str, description: str, n_step: bool = False, entropy_coef: float | None = None,
+    lr: float = 5e-4,
 ) -> ArgumentParser:
     """The command line of one algorithm script. Defaults are the report's experiment."""
     parser = ArgumentParser(
@@ -264,14 +274,14 @@ def build_parser(
     parser.add_argument("--total-steps", type=positive_int, default=1_000_000,
                         help="environment steps per run; a run ends with the first episode that "
                              "finishes at or after this many steps")
-    parser.add_argument("--seed", type=seed_int, default=42,
+    parser.add_argument("--seed", type=nonnegative_int, default=42,
                         help="seed of the first run; run i uses seed + i")
     parser.add_argument("--runs", type=positive_int, default=5, help="number of seeded runs")
     parser.add_argument("--hidden-size", type=positive_int, default=128,
                         help="units in the hidden layer of each network")
-    parser.add_argument("--lr", type=positive_float, default=5e-4,
+    parser.add_argument("--lr", type=positive_float, default=lr,
                         help="Adam learning rate of each network")
-    parser.add_argument("--gamma", type=discount, default=0.99, help="discount factor")
+    parser.add_argument("--gamma", type=unit_interval, default=0.99, help="discount factor")
     if n_step:
         parser.add_argument("--n-step", type=positive_int, default=1,
                             help="estimation depth n of the critic's n-step target")
@@ -360,7 +370,9 @@ class Run:
     """One seeded training run: its environment, its random generators and its files.
 
     The training script builds its networks, registers them with ``track`` (which restores them when
-    the run resumes), iterates over ``episodes`` and calls ``log`` once per episode after its update.
+    the run resumes), iterates over ``episodes`` (whole episodes, for methods that update after each)
+    or over ``episode_starts`` with ``step`` (for methods that learn within an episode), and calls
+    ``log`` once at the end of each episode.
     """
 
     def __init__(self, job: Job, should_stop: Callable[[], bool],
@@ -380,38 +392,50 @@ class Run:
         self._checkpoint = torch.load(job.path(".ckpt")) if job.path(".ckpt").exists() else None
         self._wall_before = self._checkpoint["wall_seconds"] if self._checkpoint else 0.0
         self._reported_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
+        self._return, self._length = 0.0, 0  # of the current episode
         torch.manual_seed(self.seed)
         np.random.seed(self.seed)
         self.env.action_space.seed(self.seed)
 
-    # -- the three calls a training script makes ------------------------------------------------
-    def track(self, **objects: nn.Module | torch.optim.Optimizer) -> None:
-        """Register the networks and optimisers: checkpointed on interruption, restored on resume,
-        and checked for non-finite parameters after every update."""
+    # -- the calls a training script makes ------------------------------------------------------
+    def track(self, **objects) -> None:
+        """Register what a run learns (networks, optimisers, a replay buffer: anything with
+        ``state_dict`` and ``load_state_dict``): checkpointed on interruption, restored on resume.
+        The parameters of the networks are checked for non-finite values at every ``log``."""
         self._tracked = objects
         self._parameters = [p for o in objects.values() if isinstance(o, nn.Module) for p in o.parameters()]
         if self._checkpoint is not None:
             self._restore(self._checkpoint)
 
     def episodes(self, policy: FastPolicy) -> Iterator[Episode]:
-        """Episodes sampled with ``policy`` until the run has taken ``--total-steps`` steps."""
-        while self.env_steps < self.args.total_steps:
-            if self._should_stop():
-                raise Interrupted
-            episode = collect_episode(self.env, policy, self.rng, seed=self._reset_seed)
-            self._reset_seed = None
-            self.episode += 1
+        """Whole episodes sampled with ``policy`` until the run has taken ``--total-steps`` steps."""
+        for reset_seed in self._episode_seeds():
+            episode = collect_episode(self.env, policy, self.rng, seed=reset_seed)
             self.env_steps += episode.length
-            self._current = episode
+            self._return, self._length = episode.total_reward, episode.length
             yield episode
-            if self._logged != self.episode:
-                raise RuntimeError("the training loop must call run.log() once per episode")
-        self._flush_report()
 
-    def log(self, episode: Episode, **metrics: float) -> None:
-        """Check the update for NaN/inf, then append the episode's CSV row and flush it."""
+    def episode_starts(self) -> Iterator[np.ndarray]:
+        """The first observation ``(obs_dim,)`` of each episode until the run has taken
+        ``--total-steps`` steps; the script then takes the episode's steps with ``step``."""
+        for reset_seed in self._episode_seeds():
+            obs, _ = self.env.reset(seed=reset_seed)
+            self._return, self._length = 0.0, 0
+            yield obs
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+        """One environment step: ``(next_obs, reward, terminated, truncated)``, counted in the run."""
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        self.env_steps += 1
+        self._return += reward
+        self._length += 1
+        return obs, reward, terminated, truncated
+
+    def log(self, **metrics: float | None) -> None:
+        """Check the update for NaN/inf, then append the finished episode's CSV row and flush it.
+        A metric of ``None`` (nothing to report in this episode) is an empty field."""
         for name, value in metrics.items():
-            if not math.isfinite(value):
+            if value is not None and not math.isfinite(value):
                 raise NumericalError(f"{name} is {value} at episode {self.episode} "
                                      f"(env step {self.env_steps})")
         if not math.isfinite(sum(p.detach().sum().item() for p in self._parameters)):
@@ -423,14 +447,28 @@ class Run:
                 self._csv.write(",".join(CSV_COLUMNS + self.metrics + ("wall_seconds",)) + "\n")
         elif tuple(metrics) != self.metrics:
             raise ValueError(f"run.log() got metrics {tuple(metrics)}, expected {self.metrics}")
-        values = metrics.values()
-        self._csv.write(f"{self.episode},{self.env_steps},{episode.total_reward:g},{episode.length},"
-                        + "".join(f"{v:.6g}," for v in values) + f"{self.wall_seconds():.3f}\n")
+        fields = "".join("," if v is None else f"{v:.6g}," for v in metrics.values())
+        self._csv.write(f"{self.episode},{self.env_steps},{self._return:g},{self._length},{fields}"
+                        f"{self.wall_seconds():.3f}\n")
         self._csv.flush()
         self._logged = self.episode
-        self._pending_returns.append(episode.total_reward)
+        self._pending_returns.append(self._return)
         if time.monotonic() - self._last_report > 0.2:
             self._flush_report()
+
+    def _episode_seeds(self) -> Iterator[int | None]:
+        """Counts the episodes and stops the run: yields the seed of each episode's reset (the
+        run's seed the first time, then None) until ``--total-steps``; raises ``Interrupted``
+        between episodes when a stop was requested."""
+        while self.env_steps < self.args.total_steps:
+            if self._should_stop():
+                raise Interrupted
+            reset_seed, self._reset_seed = self._reset_seed, None
+            self.episode += 1
+            yield reset_seed
+            if self._logged != self.episode:
+                raise RuntimeError("the training loop must call run.log() once per episode")
+        self._flush_report()
 
     # -- lifecycle, driven by execute() ---------------------------------------------------------
     def wall_seconds(self) -> float:
@@ -765,5 +803,6 @@ def main(train: TrainFn, parser: ArgumentParser) -> None:
     """Entry point of an algorithm script: parse and check the flags, then run the seeds."""
     args = parser.parse_args()
     check_env_id(parser, args.env_id)
-    jobs = [Job(parser.algorithm, train, args, seed) for seed in range(args.seed, args.seed + args.runs)]
+    name = parser.results_name(args)
+    jobs = [Job(name, train, args, seed) for seed in range(args.seed, args.seed + args.runs)]
     sys.exit(launch(jobs, args, parser))

@@ -41,7 +41,7 @@ def train(args: argparse.Namespace, run: common.Run) -> None:
         optimizer.zero_grad()
         policy_loss.backward()
         optimizer.step()
-        run.log(episode, policy_loss=policy_loss.item(), entropy=entropy.mean().item())
+        run.log(policy_loss=policy_loss.item(), entropy=entropy.mean().item())
 
 
 def parser() -> common.ArgumentParser:

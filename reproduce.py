@@ -1,6 +1,7 @@
-"""Reproduce the report: the four algorithms with their seeds, then the figures and the summary.
+"""Reproduce the report: the four policy-gradient algorithms and the four DQN variants of its
+Figure 2 with their seeds, then the figures and the summary.
 
-    python reproduce.py                       # 4 algorithms x 5 runs x 1M steps, then plot_results
+    python reproduce.py                       # 8 x 5 runs x 1M steps, then plot_results
     python reproduce.py --total-steps 100000  # a quicker, smaller version
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
@@ -16,10 +17,15 @@ import a2c
 import a2c_entropy
 import actor_critic
 import common
+import dqn
 import plot_results
 import reinforce
 
-SCRIPTS = (reinforce, actor_critic, a2c, a2c_entropy)
+EXPERIMENTS = [  # (script, its flags beyond the shared ones)
+    (reinforce, []), (actor_critic, []), (a2c, []), (a2c_entropy, []),
+    (dqn, ["--no-replay", "--no-target-network"]), (dqn, ["--replay", "--no-target-network"]),
+    (dqn, ["--no-replay", "--target-network"]), (dqn, ["--replay", "--target-network"]),
+]
 
 
 def main() -> None:
@@ -28,16 +34,16 @@ def main() -> None:
     parser.add_argument("--total-steps", type=common.positive_int, default=1_000_000,
                         help="environment steps per run")
     parser.add_argument("--runs", type=common.positive_int, default=5, help="seeded runs per algorithm")
-    parser.add_argument("--seed", type=common.seed_int, default=42, help="seed of the first run")
+    parser.add_argument("--seed", type=common.nonnegative_int, default=42, help="seed of the first run")
     common.add_run_flags(parser)
     args = parser.parse_args()
     flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
              "--results-dir", str(args.results_dir), "--gzip"]
     jobs = []
-    for script in SCRIPTS:
+    for script, extra in EXPERIMENTS:
         script_parser = script.parser()
-        script_args = script_parser.parse_args(flags)
-        jobs += [common.Job(script_parser.algorithm, script.train, script_args, seed)
+        script_args = script_parser.parse_args(flags + extra)
+        jobs += [common.Job(script_parser.results_name(script_args), script.train, script_args, seed)
                  for seed in range(args.seed, args.seed + args.runs)]
     status = common.launch(jobs, args, parser)
     if status == 0:

@@ -15,7 +15,7 @@ def test_fast_policy_logits_equal_torch_and_follow_updates():
     for _ in range(2):  # before and after an optimiser step: the arrays are views, not copies
         with torch.no_grad():
             expected = policy(torch.from_numpy(obs)).numpy()
-        np.testing.assert_allclose(np.stack([fast.logits(o) for o in obs]), expected, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.stack([fast.outputs(o) for o in obs]), expected, rtol=1e-5, atol=1e-6)
         optimizer = torch.optim.Adam(policy.parameters(), lr=0.1)
         policy(torch.from_numpy(obs)).sum().backward()
         optimizer.step()

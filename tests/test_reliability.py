@@ -29,6 +29,10 @@ BAD_FLAGS = [
     ("actor_critic.py", ["--env-id", "NoSuchEnv-v0"], "--env-id"),
     ("actor_critic.py", ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
     ("reinforce.py", ["--n-step", "3"], "--n-step"),  # REINFORCE has no critic
+    ("dqn.py", ["--exploration-fraction", "0"], "--exploration-fraction"),
+    ("dqn.py", ["--end-e", "1.5"], "--end-e"),
+    ("dqn.py", ["--train-freq", "0"], "--train-freq"),
+    ("dqn.py", ["--learning-starts", "-5"], "--learning-starts"),
 ]
 
 
@@ -97,10 +101,10 @@ def test_nan_stops_the_run_with_the_step_and_quantity(tmp_path):
 
 
 def crashing_train(args, run):
-    for episode in run.episodes(common.FastPolicy(common.policy_network(run.obs_dim, run.n_actions, 8))):
+    for _ in run.episodes(common.FastPolicy(common.policy_network(run.obs_dim, run.n_actions, 8))):
         if run.episode == 3:
             raise RuntimeError("boom")
-        run.log(episode, loss=0.0)
+        run.log(loss=0.0)
 
 
 def make_job(tmp_path, train, steps=1000):
@@ -152,10 +156,20 @@ def stop_and_time(proc: subprocess.Popen, sig: int) -> tuple[int, float]:
     return proc.returncode, time.monotonic() - sent
 
 
-def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path):
-    flags = ["--total-steps", "40000", "--runs", "1", "--seed", "3"]
-    folder = tmp_path / "a" / "CartPole-v1" / "a2c"
-    proc = start("a2c.py", tmp_path / "a", *flags)
+RESUMABLE = {  # script: (results folder, flags); DQN's replay buffer and target network are restored too
+    "a2c.py": ("a2c", ["--total-steps", "40000"]),
+    "dqn.py": ("dqn_replay_target", ["--total-steps", "20000", "--learning-starts", "1000",
+                                     "--train-freq", "4", "--target-update", "100"]),
+}
+
+
+@pytest.mark.parametrize("script", RESUMABLE)
+def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script):
+    name, steps = RESUMABLE[script]
+    flags = [*steps, "--runs", "1", "--seed", "3"]
+    total = int(steps[1])
+    folder = tmp_path / "a" / "CartPole-v1" / name
+    proc = start(script, tmp_path / "a", *flags)
     wait_for_rows([folder / "seed_3.csv"], 200)
     rc, seconds = stop_and_time(proc, signal.SIGINT)
     assert rc == 130 and seconds < 2.0, (rc, seconds, proc.stderr.read())
@@ -164,18 +178,18 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path):
     text = (folder / "seed_3.csv").read_text()
     assert text.endswith("\n")  # whole lines only
     rows = read_rows(folder / "seed_3.csv")
-    assert len(rows) == info["episodes"] >= 200 and int(rows[-1]["env_steps"]) == info["env_steps"] < 40000
+    assert len(rows) == info["episodes"] >= 200 and int(rows[-1]["env_steps"]) == info["env_steps"] < total
     # the same command again continues from the last finished episode ...
-    resumed = run_script("a2c.py", "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
+    resumed = run_script(script, "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
     assert resumed.returncode == 0 and "resuming" in resumed.stderr
     info = read_json(folder / "seed_3.json")
     assert info["status"] == "completed" and info["resumed_at_episode"] == [len(rows)]
     assert not (folder / "seed_3.ckpt").exists()
     # ... and writes exactly the rows of a run that was never interrupted
-    straight = run_script("a2c.py", "--results-dir", str(tmp_path / "b"), "--quiet", *flags)
+    straight = run_script(script, "--results-dir", str(tmp_path / "b"), "--quiet", *flags)
     assert straight.returncode == 0
     assert without_wall_time(read_rows(folder / "seed_3.csv")) == without_wall_time(
-        read_rows(tmp_path / "b" / "CartPole-v1" / "a2c" / "seed_3.csv"))
+        read_rows(tmp_path / "b" / "CartPole-v1" / name / "seed_3.csv"))
 
 
 def test_sigterm_stops_every_worker_and_each_run_says_so(tmp_path):
@@ -193,7 +207,7 @@ def test_sigterm_stops_every_worker_and_each_run_says_so(tmp_path):
 
 def test_checked_flag_types_reject_what_they_should():
     with pytest.raises(argparse.ArgumentTypeError):
-        common.discount("0")
-    assert common.discount("1") == 1.0
+        common.unit_interval("0")
+    assert common.unit_interval("1") == 1.0
     with pytest.raises(argparse.ArgumentTypeError):
         common.positive_float("nan")
