@@ -478,7 +478,8 @@ class Run:
         self.job.folder.mkdir(parents=True, exist_ok=True)
         self._started = time.monotonic()
         self._info = {"algorithm": self.job.algorithm, "env_id": self.args.env_id, "seed": self.seed,
-                      "config": self.job.config(), "versions": versions(), "status": "running",
+                      "config": self.job.config(), "versions": versions(), "host": platform.node(),
+                      "status": "running",
                       "start_time": _now(), "end_time": None, "wall_seconds": None,
                       "env_steps": 0, "episodes": 0, "error": None, "resumed_at_episode": []}
         csv_path = self.job.path(".csv")
@@ -625,21 +626,23 @@ def remove_results(job: Job) -> None:
 
 def plan(jobs: list[Job], force: bool) -> tuple[list[Job], list[str], str | None]:
     """Which jobs to run. Returns (jobs to run, notes, error). Nothing is written or deleted here."""
-    todo, notes = [], []
+    todo, notes, skipped = [], [], []
     for job in jobs:
         where = f"{job.algorithm} seed {job.seed}"
         status = None if force else existing_status(job)
         if status is None:
             todo.append(job)
         elif status == "completed":
-            notes.append(f"{where}: already completed in {job.folder}, skipped (--force reruns it)")
+            skipped.append(f"{where}: already completed in {job.folder}, skipped (--force reruns it)")
         elif status == "interrupted":
             todo.append(job)
             notes.append(f"{where}: resuming the interrupted run in {job.folder}")
         else:
             return [], notes, (f"results for {where} already exist in {job.folder} ({status}); "
                                "rerun with --force to replace them, or use another --results-dir")
-    return todo, notes, None
+    if len(skipped) > 3:  # one line for many
+        skipped = [f"{len(skipped)} runs already completed, skipped (--force reruns them)"]
+    return todo, skipped + notes, None
 
 
 class Progress:
@@ -781,8 +784,14 @@ def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) ->
     return EXIT_FAILED if any(o.status == "failed" for o in outcomes) else 0
 
 
-def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser) -> int:
-    """Plan ``jobs`` (skip, resume, refuse to overwrite), run them, and return the exit status."""
+JobRunner = Callable[[list[Job], "StopFlag"], list["Outcome"]]
+
+
+def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser,
+           runner: JobRunner | None = None) -> int:
+    """Plan ``jobs`` (skip, resume, refuse to overwrite), run them, and return the exit status.
+
+    ``runner`` executes the jobs to run; by default ``run_jobs`` with ``--workers`` processes."""
     stop = StopFlag()
     stop.install()
     todo, notes, error = plan(jobs, args.force)
@@ -795,7 +804,10 @@ def launch(jobs: list[Job], args: argparse.Namespace, parser: ArgumentParser) ->
             remove_results(job)
     if not todo:
         return 0
-    outcomes = run_jobs(todo, args.workers, args.quiet, stop)
+    if runner is None:
+        outcomes = run_jobs(todo, args.workers, args.quiet, stop)
+    else:
+        outcomes = runner(todo, stop)
     return summarize(outcomes, interrupted=len(outcomes) < len(todo), signum=stop.signal)
 
 

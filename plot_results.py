@@ -1,10 +1,19 @@
-"""Learning curves and a summary table from the logged runs (the report's Figures 1 and 3-6).
+"""Learning curves and summary tables from the logged runs (the report's Figures 1-6) and sweeps.
 
 Reads <results-dir>/<env-id>/<algorithm>/seed_*.csv (or .csv.gz) with their seed_*.json, and writes
 to <results-dir>/<env-id>/figures/ by default:
-  figure1_comparison.{png,pdf}    the four algorithms' mean curves with 95% bootstrap bands
-  figure3_reinforce.{png,pdf} ... every run of one algorithm (thin) and their mean (thick)
+  figure1_comparison.{png,pdf}    the policy-gradient algorithms' mean curves, 95% bootstrap bands
+  figure2_dqn.{png,pdf}           the four DQN variants (the report's Figure 2)
+  figure2b_dqn_vs_a2c.{png,pdf}   the best DQN variant (by final return) against A2C and A2C + entropy
+  figure3_reinforce.{png,pdf} ... every run of one algorithm (thin) and their mean (thick);
+                                  runs_<variant> for the DQN variants
   summary.md, summary.csv         final return, steps to reach 475, area under the curve
+
+With --sweep DIR [DIR ...] (folders written by sweep.py, over the same flags) it writes instead, to
+<results-dir>/sweeps/figures/ by default:
+  ablation_<flags>.{png,pdf}      final return and steps to reach 475 against the swept value
+  curves_<sweep>.{png,pdf}        the mean learning curve of each setting of one sweep
+  summary_<sweep>.md, .csv        the summary table with a row per setting
 
 Each run's episode returns are smoothed by a trailing moving average over --window episodes and put
 on a common grid of environment steps by linear interpolation between episode ends. Runs that did
@@ -19,6 +28,7 @@ import gzip
 import io
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +40,12 @@ ALGORITHMS = {  # folder: (label, colour of the report, the report's stated fina
     "actor_critic": ("AC", "tab:red", "250-300"),
     "a2c": ("A2C", "tab:orange", "mid-300s"),
     "a2c_entropy": ("A2C with entropy", "tab:green", "450-500"),
+    "dqn_naive": ("Naive DQN", "tab:gray", "-"),
+    "dqn_replay": ("DQN + replay", "tab:purple", "-"),
+    "dqn_target": ("DQN + target network", "tab:brown", "-"),
+    "dqn_replay_target": ("DQN + replay + target network", "tab:pink", "like A2C"),
 }
+DQN_VARIANTS = ("dqn_naive", "dqn_replay", "dqn_target", "dqn_replay_target")
 FIGURE_NUMBER = {"reinforce": 3, "actor_critic": 4, "a2c": 5, "a2c_entropy": 6}
 FIRST_COLUMNS = ["episode", "env_steps", "return", "length"]
 FINAL_EPISODES = 100  # the final return is the mean of each run's last 100 episodes
@@ -216,14 +231,18 @@ def colour(name: str) -> str | None:
     return ALGORITHMS.get(name, (None, None))[1]
 
 
-def plot(algorithms: list[AlgorithmRuns], grid: np.ndarray, window: int, out_dir: Path,
-         formats: list[str], env_id: str) -> list[Path]:
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    written = []
+    return plt
+
+
+def saver(out_dir: Path, formats: list[str], written: list[Path]) -> Callable:
+    """``save(fig, stem)``: writes the figure in each format, closes it, and records the paths."""
+    plt = pyplot()
 
     def save(fig, stem: str) -> None:
         for fmt in formats:
@@ -232,16 +251,42 @@ def plot(algorithms: list[AlgorithmRuns], grid: np.ndarray, window: int, out_dir
             written.append(path)
         plt.close(fig)
 
+    return save
+
+
+def best_dqn(summaries: list[Summary]) -> str | None:
+    """The DQN variant with the highest final return (then AUC), if any has runs."""
+    ranked = [s for s in summaries if s.name in DQN_VARIANTS and s.runs]
+    return max(ranked, key=lambda s: (s.final[0], s.auc[0])).name if ranked else None
+
+
+def plot(algorithms: list[AlgorithmRuns], summaries: list[Summary], grid: np.ndarray, window: int,
+         out_dir: Path, formats: list[str], env_id: str) -> list[Path]:
+    plt = pyplot()
+    written: list[Path] = []
+    save = saver(out_dir, formats, written)
     complete = [a for a in algorithms if a.runs]
     curves_of = {a.name: np.stack([on_grid(r, grid, window) for r in a.runs]) for a in complete}
 
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for alg in complete:
-        mean, low, high = mean_and_ci(curves_of[alg.name])
-        ax.plot(grid, mean, color=colour(alg.name), label=f"{label(alg.name)} ({len(alg.runs)} runs)")
-        ax.fill_between(grid, low, high, color=colour(alg.name), alpha=0.2, linewidth=0)
-    style(ax, f"{env_id}: mean over runs, 95% bootstrap CI; {window}-episode moving average")
-    save(fig, "figure1_comparison")
+    def comparison(names: list[str], stem: str, title: str) -> None:
+        fig, ax = plt.subplots(figsize=(8, 5))
+        for name in names:
+            mean, low, high = mean_and_ci(curves_of[name])
+            ax.plot(grid, mean, color=colour(name), label=f"{label(name)} ({len(curves_of[name])} runs)")
+            ax.fill_between(grid, low, high, color=colour(name), alpha=0.2, linewidth=0)
+        style(ax, f"{env_id}: {title}mean over runs, 95% bootstrap CI; {window}-episode moving average")
+        save(fig, stem)
+
+    policy_gradient = [a.name for a in complete if a.name not in DQN_VARIANTS]
+    dqn = [a.name for a in complete if a.name in DQN_VARIANTS]
+    if policy_gradient:
+        comparison(policy_gradient, "figure1_comparison", "")
+    if dqn:
+        comparison(dqn, "figure2_dqn", "DQN variants, ")
+        others = [n for n in ("a2c", "a2c_entropy") if n in curves_of]
+        if others:
+            comparison([best_dqn(summaries), *others], "figure2b_dqn_vs_a2c",
+                       "the best DQN variant (by final return) and A2C, ")
 
     for alg in complete:
         fig, ax = plt.subplots(figsize=(8, 5))
@@ -251,7 +296,8 @@ def plot(algorithms: list[AlgorithmRuns], grid: np.ndarray, window: int, out_dir
         ax.plot(grid, curves.mean(axis=0), color=colour(alg.name), linewidth=2.5,
                 label=f"{label(alg.name)}: mean of {len(alg.runs)} runs")
         style(ax, f"{env_id}: {label(alg.name)}, each run and their mean; {window}-episode moving average")
-        save(fig, f"figure{FIGURE_NUMBER.get(alg.name, 9)}_{alg.name}")
+        number = FIGURE_NUMBER.get(alg.name)
+        save(fig, f"figure{number}_{alg.name}" if number else f"runs_{alg.name}")
     return written
 
 
@@ -273,33 +319,156 @@ def fmt_steps(steps: float) -> str:
     return "never" if np.isinf(steps) else ("-" if np.isnan(steps) else f"{steps:,.0f}")
 
 
-def write_summary(summaries: list[Summary], out_dir: Path, window: int) -> list[Path]:
-    md = out_dir / "summary.md"
-    lines = [
-        f"| algorithm | runs (incomplete) | final return, mean [95% CI] | steps to 100-episode mean "
-        f"{SOLVED:.0f}, median (runs never) | AUC: mean smoothed return over steps [95% CI] "
-        "| the report's level |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
+def write_summary(summaries: list[Summary], out_dir: Path, window: int, stem: str = "summary",
+                  row_name: str = "algorithm") -> list[Path]:
+    """``<stem>.md`` and ``<stem>.csv``: one row per algorithm, with the report's stated level, or
+    one row per sweep setting (``row_name="setting"``), without it."""
+    report = row_name == "algorithm"
+    md = out_dir / f"{stem}.md"
+    columns = [row_name, "runs (incomplete)", "final return, mean [95% CI]",
+               f"steps to 100-episode mean {SOLVED:.0f}, median (runs never)",
+               "AUC: mean smoothed return over steps [95% CI]", *(["the report's level"] if report else [])]
+    lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     for s in summaries:
-        lines.append(f"| {label(s.name)} | {s.runs} ({s.incomplete}) | {fmt_ci(s.final)} "
-                     f"| {fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs}) | {fmt_ci(s.auc)} "
-                     f"| {ALGORITHMS.get(s.name, ('', '', '-'))[2]} |")
+        cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final),
+                 f"{fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs})", fmt_ci(s.auc),
+                 *([ALGORITHMS.get(s.name, ("", "", "-"))[2]] if report else [])]
+        lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} episodes, then over runs. "
                  f"AUC and curves use a {window}-episode moving average.")
     md.write_text("\n".join(lines) + "\n")
-    path = out_dir / "summary.csv"
+    path = out_dir / f"{stem}.csv"
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["algorithm", "runs", "incomplete", "final_return_mean", "final_return_ci_low",
+        writer.writerow([row_name, "runs", "incomplete", "final_return_mean", "final_return_ci_low",
                          "final_return_ci_high", "steps_to_475_median", "runs_never_475", "auc_mean",
-                         "auc_ci_low", "auc_ci_high", "report_level"])
+                         "auc_ci_low", "auc_ci_high", *(["report_level"] if report else [])])
         for s in summaries:
             writer.writerow([s.name, s.runs, s.incomplete, *(f"{x:.3f}" for x in s.final),
                              s.median_steps_to_solve, s.never_solved, *(f"{x:.3f}" for x in s.auc),
-                             ALGORITHMS.get(s.name, ("", "", ""))[2]])
+                             *([ALGORITHMS.get(s.name, ("", "", ""))[2]] if report else [])])
     return [md, path]
+
+
+# --------------------------------------------------------------------------------------------------
+# Sweeps
+# --------------------------------------------------------------------------------------------------
+@dataclass
+class Sweep:
+    name: str
+    description: dict  # the sweep's sweep.json
+    settings: list[AlgorithmRuns]  # in the grid's order
+
+    @property
+    def label(self) -> str:
+        return label(self.description["results_name"])
+
+
+def load_sweep(folder: Path) -> Sweep:
+    """A sweep folder written by sweep.py; settings without any run count as incomplete."""
+    try:
+        description = json.loads((folder / "sweep.json").read_text())
+        env_id, names = description["env_id"], description["settings"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ResultsError(f"{folder / 'sweep.json'}: not a sweep written by sweep.py ({exc})") from None
+    root = folder / env_id
+    settings = [load_algorithm(root / n) if (root / n).is_dir() else AlgorithmRuns(n, [], ["no runs"])
+                for n in names]
+    return Sweep(folder.name, description, settings)
+
+
+def plot_sweeps(sweeps: list[Sweep], summaries: list[list[Summary]], grid: np.ndarray, window: int,
+                out_dir: Path, formats: list[str]) -> list[Path]:
+    """The ablation figure (all sweeps on one pair of axes) and each sweep's learning curves."""
+    plt = pyplot()
+    written: list[Path] = []
+    save = saver(out_dir, formats, written)
+    axes_names = list(sweeps[0].description["axes"])
+    one_axis = len(axes_names) == 1
+
+    def tick(setting: str) -> str:  # the value alone when one flag is swept
+        return setting.split("=", 1)[1] if one_axis else setting
+
+    ticks = list(dict.fromkeys(tick(a.name) for sweep in sweeps for a in sweep.settings))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    for sweep, rows in zip(sweeps, summaries, strict=True):
+        colour_ = colour(sweep.description["results_name"])
+        x = np.array([ticks.index(tick(a.name)) for a in sweep.settings], dtype=float)
+        done = np.array([s.runs > 0 for s in rows])
+        mean, low, high = (np.array([s.final[k] for s in rows]) for k in range(3))
+        top.errorbar(x[done], mean[done], yerr=[(mean - low)[done], (high - mean)[done]], marker="o",
+                     capsize=4, color=colour_, label=f"{sweep.label} ({sweep.name})")
+        for xi, alg in zip(x, sweep.settings, strict=True):
+            steps = np.array([steps_to_threshold(r) for r in alg.runs])
+            never = np.isinf(steps)
+            bottom.scatter(np.full(never.size, xi), np.where(never, grid[-1], steps), s=25, alpha=0.7,
+                           edgecolors=colour_, facecolors=["none" if n else colour_ for n in never])
+        medians = np.array([s.median_steps_to_solve for s in rows])
+        finite = done & np.isfinite(medians)
+        bottom.plot(x[finite], medians[finite], color=colour_, marker="_", markersize=20, linestyle="-",
+                    label=f"{sweep.label}: median")
+    top.set_ylabel(f"final return (last {FINAL_EPISODES} episodes)")
+    top.set_ylim(0, 520)
+    top.set_title("mean over seeds, 95% bootstrap CI", fontsize=10)
+    bottom.axhline(grid[-1], color="black", linewidth=0.5)
+    bottom.set_ylim(0, grid[-1] * 1.05)
+    bottom.set_ylabel(f"steps to a {FINAL_EPISODES}-episode mean of {SOLVED:.0f}")
+    bottom.set_title(f"each seed (hollow at the top: never within {grid[-1]:,.0f} steps) and the median",
+                     fontsize=10)
+    bottom.set_xticks(range(len(ticks)), ticks)
+    bottom.set_xlabel(", ".join(axes_names))
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    save(fig, f"ablation_{'_'.join(axes_names)}")
+
+    for sweep in sweeps:
+        complete = [a for a in sweep.settings if a.runs]
+        cmap = plt.get_cmap("viridis")
+        fig, ax = plt.subplots(figsize=(8, 5))
+        for i, alg in enumerate(complete):
+            mean, low, high = mean_and_ci(np.stack([on_grid(r, grid, window) for r in alg.runs]))
+            shade = cmap(i / max(1, len(complete) - 1))
+            ax.plot(grid, mean, color=shade, label=f"{alg.name} ({len(alg.runs)} runs)")
+            ax.fill_between(grid, low, high, color=shade, alpha=0.15, linewidth=0)
+        style(ax, f"{sweep.description['env_id']}: {sweep.label}, sweep {sweep.name}: mean over runs, "
+                  f"95% bootstrap CI; {window}-episode moving average")
+        save(fig, f"curves_{sweep.name}")
+    return written
+
+
+def sweep_main(args: argparse.Namespace) -> int:
+    """plot_results --sweep: the ablation figures and tables of one or more sweeps."""
+    try:
+        sweeps = [load_sweep(folder) for folder in args.sweep]
+    except ResultsError as exc:
+        print(f"plot_results.py: error: {exc}", file=sys.stderr)
+        return 1
+    if any(list(s.description["axes"]) != list(sweeps[0].description["axes"]) for s in sweeps):
+        print("plot_results.py: error: the sweeps do not sweep the same flags", file=sys.stderr)
+        return 1
+    runs = [r for s in sweeps for a in s.settings for r in a.runs]
+    if not runs:
+        print("plot_results.py: error: no completed runs in the sweeps", file=sys.stderr)
+        return 1
+    grid = np.linspace(0, int(min(r.env_steps[-1] for r in runs)), args.grid_points)
+    out_dir = args.out_dir or args.sweep[0].parent / "figures"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summaries = [[summarize(a, grid, args.window) for a in s.settings] for s in sweeps]
+    written = plot_sweeps(sweeps, summaries, grid, args.window, out_dir, args.formats)
+    for sweep, rows in zip(sweeps, summaries, strict=True):
+        written += write_summary(rows, out_dir, args.window, stem=f"summary_{sweep.name}", row_name="setting")
+        if args.readme is not None:
+            from common import replace_block
+
+            replace_block(args.readme, f"sweep-{sweep.name}",
+                          (out_dir / f"summary_{sweep.name}.md").read_text())
+        for a in sweep.settings:
+            for reason in a.incomplete:
+                print(f"{sweep.name} {a.name}: left out, {reason}", file=sys.stderr)
+    print(f"wrote {len(written)} files to {out_dir}", file=sys.stderr)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -319,13 +488,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
                         help="figure file formats")
     parser.add_argument("--readme", type=Path, default=None,
-                        help="also put the summary table into this file's <!-- summary --> block")
+                        help="also put the summary table into this file's <!-- summary --> block "
+                             "(with --sweep: each sweep's into its <!-- sweep-<name> --> block)")
+    parser.add_argument("--sweep", type=Path, nargs="+", default=None, metavar="DIR",
+                        help="draw the ablation of these sweep folders (written by sweep.py) instead")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.sweep:
+        return sweep_main(args)
     try:
         algorithms = load_results(args.results_dir, args.env_id, args.algorithms)
     except ResultsError as exc:
@@ -341,7 +515,7 @@ def main(argv: list[str] | None = None) -> int:
     out_dir = args.out_dir or args.results_dir / args.env_id / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
     summaries = [summarize(a, grid, args.window) for a in algorithms]
-    written = plot(algorithms, grid, args.window, out_dir, args.formats, args.env_id)
+    written = plot(algorithms, summaries, grid, args.window, out_dir, args.formats, args.env_id)
     written += write_summary(summaries, out_dir, args.window)
     if args.readme is not None:
         from common import replace_block

@@ -3,11 +3,15 @@ Figure 2 with their seeds, then the figures and the summary.
 
     python reproduce.py                       # 8 x 5 runs x 1M steps, then plot_results
     python reproduce.py --total-steps 100000  # a quicker, smaller version
+    python reproduce.py --ablations           # and then the README's three ablation sweeps
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
 rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
 executed by --workers processes behind one progress bar. CSVs are gzipped when their run completes.
-With the default --results-dir, the summary table in README.md is regenerated too.
+With the default --results-dir, the summary tables in README.md are regenerated too.
+
+The ablations are sweeps (sweep.py) of 5 settings x the same seeds: the n-step depth of AC and of
+A2C, and the entropy coefficient of A2C + entropy, drawn by plot_results.py --sweep.
 """
 
 import sys
@@ -20,12 +24,38 @@ import common
 import dqn
 import plot_results
 import reinforce
+import sweep
 
 EXPERIMENTS = [  # (script, its flags beyond the shared ones)
     (reinforce, []), (actor_critic, []), (a2c, []), (a2c_entropy, []),
     (dqn, ["--no-replay", "--no-target-network"]), (dqn, ["--replay", "--no-target-network"]),
     (dqn, ["--no-replay", "--target-network"]), (dqn, ["--replay", "--target-network"]),
 ]
+
+ABLATIONS = [  # (script, --grid); sweeps over the same flag share one figure
+    ("actor_critic", "n_step=1,2,5,10,20"),
+    ("a2c", "n_step=1,2,5,10,20"),
+    ("a2c_entropy", "entropy_coef=0,0.001,0.01,0.05,0.1"),
+]
+
+
+def run_ablations(args, readme: list[str]) -> int:
+    """The ablation sweeps, then their figures; returns the exit status."""
+    flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
+             "--results-dir", str(args.results_dir), "--workers", str(args.workers), "--gzip",
+             *(["--force"] if args.force else []), *(["--quiet"] if args.quiet else [])]
+    folders: dict[str, list[str]] = {}
+    for script, grid in ABLATIONS:
+        status = sweep.main([script, "--grid", grid, *flags])
+        if status != 0:
+            return status
+        flag = grid.split("=")[0]
+        folders.setdefault(flag, []).append(str(args.results_dir / "sweeps" / f"{script}-{flag}"))
+    for sweep_folders in folders.values():
+        status = plot_results.main(["--sweep", *sweep_folders, *readme])
+        if status != 0:
+            return status
+    return 0
 
 
 def main() -> None:
@@ -35,6 +65,8 @@ def main() -> None:
                         help="environment steps per run")
     parser.add_argument("--runs", type=common.positive_int, default=5, help="seeded runs per algorithm")
     parser.add_argument("--seed", type=common.nonnegative_int, default=42, help="seed of the first run")
+    parser.add_argument("--ablations", action="store_true",
+                        help="then run and draw the ablation sweeps (75 more runs)")
     common.add_run_flags(parser)
     args = parser.parse_args()
     flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
@@ -45,12 +77,14 @@ def main() -> None:
         script_args = script_parser.parse_args(flags + extra)
         jobs += [common.Job(script_parser.results_name(script_args), script.train, script_args, seed)
                  for seed in range(args.seed, args.seed + args.runs)]
+    root = Path(__file__).resolve().parent
+    in_repo = args.results_dir.resolve() == root / "results"
+    readme = ["--readme", str(root / "README.md")] if in_repo else []
     status = common.launch(jobs, args, parser)
     if status == 0:
-        root = Path(__file__).resolve().parent
-        in_repo = args.results_dir.resolve() == root / "results"
-        readme = ["--readme", str(root / "README.md")] if in_repo else []
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
+    if status == 0 and args.ablations:
+        status = run_ablations(args, readme)
     sys.exit(status)
 
 

@@ -145,3 +145,66 @@ def test_readme_block_is_replaced_by_the_generated_summary(tmp_path):
     text = readme.read_text()
     assert "old table" not in text and (out / "summary.md").read_text().strip() in text
     assert text.startswith("intro\n") and text.endswith("rest\n")
+
+
+def test_dqn_figures_and_the_best_variant(tmp_path):
+    write_run(tmp_path, "dqn_naive", 0, [100.0] * 60, 6000)
+    write_run(tmp_path, "dqn_replay_target", 0, [300.0] * 20, 6000)
+    write_run(tmp_path, "a2c", 0, [200.0] * 30, 6000)
+    out = tmp_path / "figs"
+    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--formats", "png"]) == 0
+    for name in ("figure1_comparison", "figure2_dqn", "figure2b_dqn_vs_a2c", "runs_dqn_naive", "figure5_a2c"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    summary = read_summary(out)
+    assert float(summary["dqn_replay_target"]["final_return_mean"]) == pytest.approx(300.0)
+    grid = np.linspace(0, 6000, 10)
+    summaries = [pr.summarize(pr.load_algorithm(tmp_path / "CartPole-v1" / n), grid, 5)
+                 for n in ("dqn_naive", "dqn_replay_target", "a2c")]
+    assert pr.best_dqn(summaries) == "dqn_replay_target"
+    assert pr.best_dqn(summaries[::2]) == "dqn_naive"
+
+
+def write_sweep(root, name, results_name, axis, values, returns_of):
+    """A sweep folder as sweep.py writes it; ``returns_of[value]`` lists each seed's returns."""
+    folder = root / "sweeps" / name
+    settings = [f"{axis}={v}" for v in values]
+    for setting, value in zip(settings, values, strict=True):
+        for seed, returns in enumerate(returns_of.get(value, [])):
+            write_run(folder, setting, seed, returns, 6000)
+    (folder / "sweep.json").write_text(json.dumps({
+        "algorithm": results_name, "results_name": results_name, "env_id": "CartPole-v1",
+        "axes": {axis: values}, "settings": settings}))
+    return folder
+
+
+def test_sweep_summary_and_ablation_figure_from_known_runs(tmp_path, capsys):
+    ac = write_sweep(tmp_path, "actor_critic-n_step", "actor_critic", "n_step", ["1", "5", "20"],
+                     {"1": [[100.0] * 60, [300.0] * 20], "5": [[500.0] * 12]})  # "20" has no runs
+    a2c = write_sweep(tmp_path, "a2c-n_step", "a2c", "n_step", ["1", "5"],
+                      {"1": [[50.0] * 120], "5": [[200.0] * 30]})
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- sweep-a2c-n_step:start -->\nold\n<!-- sweep-a2c-n_step:end -->\n"
+                      "<!-- sweep-actor_critic-n_step:start -->\n<!-- sweep-actor_critic-n_step:end -->\n")
+    out = tmp_path / "figs"
+    assert pr.main(["--sweep", str(ac), str(a2c), "--out-dir", str(out), "--window", "5",
+                    "--formats", "png", "--readme", str(readme)]) == 0
+    assert (out / "ablation_n_step.png").stat().st_size > 1000
+    assert (out / "curves_actor_critic-n_step.png").exists() and (out / "curves_a2c-n_step.png").exists()
+    with (out / "summary_actor_critic-n_step.csv").open() as f:
+        rows = {row["setting"]: row for row in csv.DictReader(f)}
+    assert list(rows) == ["n_step=1", "n_step=5", "n_step=20"]
+    assert float(rows["n_step=1"]["final_return_mean"]) == pytest.approx(200.0)
+    assert rows["n_step=1"]["runs"] == "2" and float(rows["n_step=5"]["final_return_mean"]) == 500.0
+    assert rows["n_step=20"]["runs"] == "0" and rows["n_step=20"]["incomplete"] == "1"
+    assert "n_step=20: left out, no runs" in capsys.readouterr().err
+    text = readme.read_text()
+    assert "old" not in text and "| n_step=5 | 1 (0) | 200.0" in text and "| n_step=20 | 0 (1) |" in text
+
+
+def test_sweeps_over_different_flags_are_refused(tmp_path, capsys):
+    one = write_sweep(tmp_path, "a", "a2c", "n_step", ["1"], {"1": [[100.0] * 60]})
+    other = write_sweep(tmp_path, "b", "a2c", "lr", ["0.1"], {"0.1": [[100.0] * 60]})
+    assert pr.main(["--sweep", str(one), str(other), "--out-dir", str(tmp_path / "figs")]) == 1
+    assert "same flags" in capsys.readouterr().err
+    assert pr.main(["--sweep", str(tmp_path / "nowhere")]) == 1
+    assert "sweep.json" in capsys.readouterr().err

@@ -1,0 +1,272 @@
+"""Hyperparameter sweeps: a grid of settings x seeded runs of one algorithm, here or on a Ray cluster.
+
+    python sweep.py a2c_entropy --grid entropy_coef=0,0.001,0.01,0.05,0.1 --runs 5
+    python sweep.py a2c --grid n_step=1,5 --grid lr=1e-3,5e-4 --total-steps 300000  # 2 x 2 settings
+    python sweep.py dqn --grid replay=true,false --no-target-network
+    python sweep.py actor_critic --grid n_step=1,2,5,10,20 --ray auto  # on a running Ray cluster
+
+--grid NAME=V1,V2,... takes any hyperparameter flag of the script, and several --grid form a
+product. Flags that sweep.py does not know go to the script as they are, for every setting.
+
+Each (setting, seed) is an ordinary run of the script, written to
+<results-dir>/sweeps/<name>/<env-id>/<setting>/seed_<seed>.{csv,json}, so the usual rules hold:
+completed runs are skipped, interrupted ones resume when the same command runs again, and nothing is
+overwritten without --force. <results-dir>/sweeps/<name>/sweep.json records the grid for
+`plot_results.py --sweep`.
+
+With --ray, each run is a Ray task of one CPU. Its files come back to this machine and are written
+here as the task ends. --ray local starts Ray on this machine (--workers CPUs). --ray auto or
+--ray ADDRESS joins a running cluster: run `ray start --head` on one machine and
+`ray start --address=HEAD_IP:6379` on the others, each with this project's requirements installed.
+Ray is optional: pip install -r requirements-ray.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import itertools
+import logging
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import common
+
+SCRIPTS = ("reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn")
+NOT_HYPERPARAMETERS = {"help", "results_dir", "workers", "force", "gzip", "quiet", "runs", "seed"}
+ROOT = Path(__file__).resolve().parent
+FILES = (".csv", ".csv.gz", ".ckpt", ".json")  # a run's files; the JSON is written last
+RAY_MISSING = "--ray needs Ray, which is not installed: pip install -r requirements-ray.txt"
+
+
+@dataclass
+class Axis:
+    """One swept flag: its values as typed and the script flags that give each."""
+
+    dest: str  # the script's argument, e.g. entropy_coef
+    values: list[str]
+    flags: list[list[str]]
+
+
+def build_parser() -> common.ArgumentParser:
+    parser = common.ArgumentParser(prog="sweep.py", description=__doc__, allow_abbrev=False,
+                                   formatter_class=common.HelpFormatter)
+    parser.add_argument("algorithm", choices=SCRIPTS, help="the algorithm script to sweep")
+    parser.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
+                        help="a hyperparameter flag of the script and its values (repeatable)")
+    parser.add_argument("--name", default=None,
+                        help="the sweep's folder under <results-dir>/sweeps "
+                             "(default: the algorithm and the swept flags)")
+    parser.add_argument("--ray", default=None, metavar="local|auto|ADDRESS",
+                        help="run on Ray: a local instance, the cluster this machine belongs to, "
+                             "or the cluster at ADDRESS")
+    common.add_run_flags(parser)
+    return parser
+
+
+def parse_axis(text: str, script: str, script_parser: argparse.ArgumentParser,
+               parser: common.ArgumentParser) -> Axis:
+    """``NAME=V1,V2,...`` as an axis of the grid, checked against the script's flags."""
+    name, sep, listed = text.partition("=")
+    if not sep or not name or not listed:
+        parser.error(f"argument --grid: expected NAME=V1,V2,..., got {text!r}")
+    dest = name.lstrip("-").replace("-", "_")
+    action = next((a for a in script_parser._actions if a.dest == dest and a.option_strings), None)
+    if action is None or dest in NOT_HYPERPARAMETERS:
+        parser.error(f"argument --grid: {script}.py has no hyperparameter flag {name!r} "
+                     f"(see python {script}.py --help)")
+    values = listed.split(",")
+    if "" in values or len(set(values)) < len(values):
+        parser.error(f"argument --grid: {name} has an empty or repeated value in {listed!r}")
+    if isinstance(action, argparse.BooleanOptionalAction):
+        on, off = action.option_strings
+        choice = {"true": [on], "false": [off]}
+        if any(v not in choice for v in values):
+            parser.error(f"argument --grid: {name} is a switch; its values are true and false")
+        return Axis(dest, values, [choice[v] for v in values])
+    return Axis(dest, values, [[action.option_strings[0], v] for v in values])
+
+
+def build_jobs(args: argparse.Namespace, fixed: list[str],
+               parser: common.ArgumentParser) -> tuple[list[common.Job], Path, dict]:
+    """The runs of the sweep, its folder and its description (sweep.json)."""
+    script = importlib.import_module(args.algorithm)
+    script_parser = script.parser()
+    axes = [parse_axis(text, args.algorithm, script_parser, parser) for text in args.grid]
+    if len({a.dest for a in axes}) < len(axes):
+        parser.error("argument --grid: a flag is given twice")
+    for axis in axes:
+        options = next(a.option_strings for a in script_parser._actions if a.dest == axis.dest)
+        if any(flag.split("=")[0] in options for flag in fixed):
+            parser.error(f"argument --grid: {axis.dest} is swept, so it cannot also be given as a flag")
+    base = script_parser.parse_args(fixed)
+    common.check_env_id(script_parser, base.env_id)
+    name = args.name or "-".join([script_parser.results_name(base), *(a.dest for a in axes)])
+    if "/" in name or name in (".", ".."):
+        parser.error(f"argument --name: {name!r} is not a folder name")
+    sweep_dir = args.results_dir / "sweeps" / name
+    run_flags = ["--results-dir", str(sweep_dir), *(["--gzip"] if args.gzip else [])]
+    jobs, settings = [], []
+    for choice in itertools.product(*(range(len(a.values)) for a in axes)):
+        setting = ",".join(f"{a.dest}={a.values[i]}" for a, i in zip(axes, choice, strict=True))
+        flags = [flag for a, i in zip(axes, choice, strict=True) for flag in a.flags[i]]
+        setting_args = script_parser.parse_args([*fixed, *flags, *run_flags])
+        settings.append(setting)
+        jobs += [common.Job(setting, script.train, setting_args, seed)
+                 for seed in range(base.seed, base.seed + base.runs)]
+    description = {"algorithm": args.algorithm, "results_name": script_parser.results_name(base),
+                   "env_id": base.env_id, "axes": {a.dest: a.values for a in axes},
+                   "settings": settings, "flags": fixed, "runs": base.runs, "seed": base.seed}
+    return jobs, sweep_dir, description
+
+
+# --------------------------------------------------------------------------------------------------
+# Ray
+# --------------------------------------------------------------------------------------------------
+class Coordinator:
+    """A Ray actor between the sweep and its tasks: progress goes up, a stop request goes down."""
+
+    def __init__(self) -> None:
+        self.stop, self.progress = False, []
+
+    def report(self, steps: int, returns: list[float]) -> None:
+        self.progress.append((steps, returns))
+
+    def drain(self) -> list[tuple[int, list[float]]]:
+        progress, self.progress = self.progress, []
+        return progress
+
+    def request_stop(self) -> None:
+        self.stop = True
+
+    def stop_requested(self) -> bool:
+        return self.stop
+
+
+class RemoteStop:
+    """``should_stop`` of a run on Ray: asks the coordinator, at most once a second."""
+
+    def __init__(self, coordinator) -> None:
+        self.coordinator, self.asked, self.stop = coordinator, 0.0, False
+
+    def __call__(self) -> bool:
+        import ray
+
+        if not self.stop and time.monotonic() - self.asked > 1.0:
+            self.stop = ray.get(self.coordinator.stop_requested.remote())
+            self.asked = time.monotonic()
+        return self.stop
+
+
+def read_files(job: common.Job) -> dict[str, bytes]:
+    return {suffix: job.path(suffix).read_bytes() for suffix in FILES if job.path(suffix).exists()}
+
+
+def write_files(job: common.Job, files: dict[str, bytes]) -> None:
+    """Put a run's files in place, each atomically, the JSON (its status) last."""
+    job.folder.mkdir(parents=True, exist_ok=True)
+    for suffix in FILES:
+        if suffix in files:
+            tmp = job.path(suffix + ".tmp")
+            tmp.write_bytes(files[suffix])
+            os.replace(tmp, job.path(suffix))
+        else:
+            job.path(suffix).unlink(missing_ok=True)
+
+
+def run_remote(job: common.Job, files: dict[str, bytes], coordinator) -> tuple[str, str | None, dict]:
+    """A Ray task: one run in a temporary folder of its node; returns its status and its files."""
+    stop = RemoteStop(coordinator)
+    if stop():
+        return "not started", None, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        here = common.Job(job.algorithm, job.train,
+                          argparse.Namespace(**{**vars(job.args), "results_dir": Path(tmp)}), job.seed)
+        write_files(here, files)  # an interrupted run's files, to resume from
+        status, error = common.execute(here, stop, lambda steps, returns: coordinator.report.remote(
+            steps, returns))
+        return status, error, read_files(here)
+
+
+def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
+    """Runs jobs as Ray tasks of one CPU each and writes their files here as each ends."""
+
+    def run(jobs: list[common.Job], stop: common.StopFlag) -> list[common.Outcome]:
+        import ray
+
+        options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
+                   "runtime_env": {"working_dir": str(ROOT),
+                                   "excludes": ["results", "reproduced", ".git", ".venv", "*.ckpt"]}}
+        try:
+            if address == "local":
+                ray.init(num_cpus=workers, **options)
+            else:
+                ray.init(address=address, **options)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise SweepError(f"cannot connect to Ray at {address}: {exc}") from None
+        stop.install()  # after ray.init, so that SIGINT and SIGTERM stop the runs at an episode's end
+        progress = common.Progress(jobs, quiet)
+        try:
+            coordinator = ray.remote(num_cpus=0)(Coordinator).remote()
+            stop.on_signal = lambda signum: coordinator.request_stop.remote()
+            task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
+            pending = {task.remote(job, read_files(job), coordinator): i for i, job in enumerate(jobs)}
+            outcomes = {}
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.5)
+                for steps, returns in ray.get(coordinator.drain.remote()):
+                    progress.advance(steps, returns)
+                for ref in done:
+                    job = jobs[pending.pop(ref)]
+                    try:
+                        status, error, files = ray.get(ref)
+                    except ray.exceptions.RayError as exc:
+                        first_line = str(exc).splitlines()[0]
+                        status, error, files = "failed", f"the Ray task failed: {first_line}", {}
+                    if status == "not started":
+                        continue
+                    if files:
+                        write_files(job, files)
+                    outcomes[id(job)] = common.Outcome(job, status, error)
+                    progress.run_finished()
+            return [outcomes[id(j)] for j in jobs if id(j) in outcomes]
+        finally:
+            progress.close()
+            ray.shutdown()
+
+    return run
+
+
+class SweepError(Exception):
+    """The sweep cannot run (Ray unreachable)."""
+
+
+# --------------------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, fixed = parser.parse_known_args(argv)
+    if args.ray is not None:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            parser.error(RAY_MISSING)
+    jobs, sweep_dir, description = build_jobs(args, fixed, parser)
+    _, _, error = common.plan(jobs, args.force)
+    if error:
+        parser.error(error)
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    common.write_json(sweep_dir / "sweep.json", description)
+    runner = None if args.ray is None else ray_runner(args.ray, args.workers, args.quiet)
+    try:
+        return common.launch(jobs, args, parser, runner)
+    except SweepError as exc:
+        print(f"sweep.py: error: {exc}", file=sys.stderr)
+        return common.EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

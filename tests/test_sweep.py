@@ -1,0 +1,106 @@
+"""sweep.py: the grid, the runs it writes, and the same rows on Ray as here."""
+
+import os
+import sys
+
+import pytest
+from helpers import read_json, read_rows, run_script, without_wall_time
+
+import sweep
+
+GRID = ["a2c_entropy", "--grid", "entropy_coef=0,0.1", "--runs", "2", "--total-steps", "2000", "--quiet"]
+SETTINGS = ["entropy_coef=0", "entropy_coef=0.1"]
+SEEDS = [42, 43]
+
+
+def sweep_rows(results) -> dict:
+    root = results / "sweeps" / "a2c_entropy-entropy_coef" / "CartPole-v1"
+    return {(s, seed): without_wall_time(read_rows(root / s / f"seed_{seed}.csv"))
+            for s in SETTINGS for seed in SEEDS}
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    results = tmp_path_factory.mktemp("local")
+    result = run_script("sweep.py", *GRID, "--results-dir", str(results), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    return results
+
+
+def test_a_local_sweep_writes_ordinary_runs_of_each_setting(local_sweep, tmp_path):
+    root = local_sweep / "sweeps" / "a2c_entropy-entropy_coef"
+    description = read_json(root / "sweep.json")
+    assert description["axes"] == {"entropy_coef": ["0", "0.1"]} and description["settings"] == SETTINGS
+    for setting, coef in zip(SETTINGS, (0.0, 0.1), strict=True):
+        for seed in SEEDS:
+            info = read_json(root / "CartPole-v1" / setting / f"seed_{seed}.json")
+            assert info["status"] == "completed" and info["algorithm"] == setting
+            assert info["config"]["entropy_coef"] == coef and info["config"]["total_steps"] == 2000
+    rows = sweep_rows(local_sweep)
+    assert rows[SETTINGS[0], 42] != rows[SETTINGS[1], 42]  # the bonus changes the updates
+    # a setting's run is the run of the script with that flag
+    direct = run_script("a2c_entropy.py", "--entropy-coef", "0.1", "--total-steps", "2000", "--runs", "1",
+                        "--results-dir", str(tmp_path), "--quiet")
+    assert direct.returncode == 0, direct.stderr
+    direct_rows = without_wall_time(read_rows(tmp_path / "CartPole-v1/a2c_entropy/seed_42.csv"))
+    assert direct_rows == rows[SETTINGS[1], 42]
+
+
+def test_the_same_sweep_again_skips_its_completed_runs(local_sweep):
+    before = sweep_rows(local_sweep)
+    again = run_script("sweep.py", *GRID, "--results-dir", str(local_sweep))
+    assert again.returncode == 0 and "4 runs already completed" in again.stderr, again.stderr
+    assert sweep_rows(local_sweep) == before
+
+
+def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
+    if not os.environ.get("REQUIRE_RAY"):  # CI sets it, so that a missing Ray fails there
+        pytest.importorskip("ray")
+    result = run_script("sweep.py", *GRID, "--results-dir", str(tmp_path), "--ray", "local", "--workers", "2",
+                        timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert sweep_rows(tmp_path) == sweep_rows(local_sweep)
+    info = read_json(tmp_path / "sweeps/a2c_entropy-entropy_coef/CartPole-v1/entropy_coef=0/seed_42.json")
+    assert info["status"] == "completed"
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_ray_missing_says_what_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now fails as if it were not installed
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main([*GRID, "--results-dir", str(tmp_path), "--ray", "local"])
+    assert exit_info.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "pip install -r requirements-ray.txt" in lines[0]
+    assert not any(tmp_path.iterdir())
+
+
+def test_several_grids_form_a_product(tmp_path):
+    parser = sweep.build_parser()
+    args, fixed = parser.parse_known_args(["dqn", "--grid", "replay=true,false",
+                                           "--grid", "lr=1e-3,1e-4,1e-5", "--runs", "2",
+                                           "--no-target-network", "--results-dir", str(tmp_path)])
+    jobs, folder, description = sweep.build_jobs(args, fixed, parser)
+    assert folder == tmp_path / "sweeps" / "dqn_replay-replay-lr"
+    assert len(description["settings"]) == 6 and len(jobs) == 12
+    seen = {(j.algorithm, j.seed): (j.args.replay, j.args.lr, j.args.target_network) for j in jobs}
+    assert seen["replay=false,lr=1e-4", 43] == (False, 1e-4, False)
+    assert seen["replay=true,lr=1e-3", 42] == (True, 1e-3, False)
+    assert all(j.folder == folder / "CartPole-v1" / j.algorithm for j in jobs)
+
+
+@pytest.mark.parametrize("flags, named", [
+    (["--grid", "entropy_coef"], "NAME=V1"),
+    (["--grid", "no_such_flag=1,2"], "no_such_flag"),
+    (["--grid", "runs=1,2"], "runs"),
+    (["--grid", "entropy_coef=0.1,0.1"], "repeated"),
+    (["--grid", "entropy_coef=-1"], "--entropy-coef"),
+    (["--grid", "entropy_coef=0.1", "--entropy-coef", "0.2"], "swept"),
+    (["--grid", "lr=1e-3", "--grid", "lr=1e-4"], "twice"),
+])
+def test_bad_grid_one_line_exit_2_nothing_written(tmp_path, flags, named):
+    result = run_script("sweep.py", "a2c_entropy", *flags, "--results-dir", str(tmp_path / "results"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0], result.stderr
+    assert not (tmp_path / "results").exists()
