@@ -1,14 +1,20 @@
 """The comparison baseline of the throughput benchmark: each algorithm written the common way.
 
-A torch forward per environment step that keeps its autograd graph (log-probabilities, entropies and
-values collected in lists), returns and n-step targets in Python loops, and one backward per episode
-at its end. The same algorithms, networks, losses and update schedule as the project's scripts, so
-that the benchmark's ratio measures implementation only. Not used for results.
+Policy gradients: a torch forward per environment step that keeps its autograd graph
+(log-probabilities, entropies and values collected in lists), returns and n-step targets in Python
+loops, and one backward per episode at its end. DQN: a torch forward per step to act, a deque of
+transition tuples as the replay buffer, and each minibatch stacked from tuples. The same algorithms,
+networks, losses, hyperparameters and update schedule as the project's scripts, so that the
+benchmark's ratio measures implementation only. Not used for results.
 """
 
+import copy
+import random
 import time
+from collections import deque
 
 import gymnasium as gym
+import numpy as np
 import torch
 from torch.distributions import Categorical
 
@@ -18,6 +24,8 @@ from common import policy_network, value_network
 def train(algorithm: str, total_steps: int, seed: int, lr: float = 5e-4, gamma: float = 0.99,
           n_step: int = 1, entropy_coef: float = 0.01, hidden_size: int = 128) -> dict:
     """Train ``algorithm`` for ``total_steps`` steps; returns the seconds spent collecting and updating."""
+    if algorithm == "dqn":
+        return train_dqn(total_steps, seed)
     torch.manual_seed(seed)
     env = gym.make("CartPole-v1")
     env.action_space.seed(seed)
@@ -77,4 +85,51 @@ def train(algorithm: str, total_steps: int, seed: int, lr: float = 5e-4, gamma: 
         episodes += 1
         collect_s += mid - start
         update_s += time.perf_counter() - mid
+    return {"steps": steps, "episodes": episodes, "collect_s": collect_s, "update_s": update_s}
+
+
+def train_dqn(total_steps: int, seed: int, lr: float = 2.5e-4, gamma: float = 0.99, hidden_size: int = 128,
+              buffer_size: int = 10_000, batch_size: int = 128, learning_starts: int = 10_000,
+              train_freq: int = 10, target_update: int = 500, end_e: float = 0.05,
+              exploration_fraction: float = 0.25) -> dict:
+    """DQN with replay and a target network, with dqn.py's defaults."""
+    torch.manual_seed(seed)
+    random.seed(seed)
+    env = gym.make("CartPole-v1")
+    q = policy_network(env.observation_space.shape[0], env.action_space.n, hidden_size)
+    target = copy.deepcopy(q)
+    optimizer = torch.optim.Adam(q.parameters(), lr=lr)
+    buffer: deque = deque(maxlen=buffer_size)
+    steps, episodes, update_s = 0, 0, 0.0
+    start = time.perf_counter()
+    while steps < total_steps:
+        obs, _ = env.reset(seed=seed if episodes == 0 else None)
+        done = False
+        while not done:
+            epsilon = max(end_e, 1.0 - (1.0 - end_e) * steps / (exploration_fraction * total_steps))
+            if random.random() < epsilon:
+                action = env.action_space.sample()
+            else:
+                with torch.no_grad():
+                    action = q(torch.as_tensor(obs)).argmax().item()
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            buffer.append((obs, action, reward, next_obs, terminated))
+            obs, done = next_obs, terminated or truncated
+            steps += 1
+            if steps > learning_starts and steps % train_freq == 0:
+                mid = time.perf_counter()
+                o, a, r, o2, term = zip(*random.sample(buffer, batch_size), strict=True)
+                o, o2 = torch.as_tensor(np.array(o)), torch.as_tensor(np.array(o2))
+                a, r, term = torch.tensor(a), torch.tensor(r), torch.tensor(term, dtype=torch.float32)
+                with torch.no_grad():
+                    y = r + gamma * (1 - term) * target(o2).max(dim=1).values
+                loss = ((q(o).gather(1, a[:, None]).squeeze(1) - y) ** 2).mean()
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                update_s += time.perf_counter() - mid
+            if steps > learning_starts and steps % target_update == 0:
+                target.load_state_dict(q.state_dict())
+        episodes += 1
+    collect_s = time.perf_counter() - start - update_s
     return {"steps": steps, "episodes": episodes, "collect_s": collect_s, "update_s": update_s}

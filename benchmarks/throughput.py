@@ -25,7 +25,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from plot_results import ALGORITHMS  # noqa: E402  (the algorithm folders, in the report's order)
+from plot_results import ALGORITHMS, DQN_VARIANTS  # noqa: E402
+
+# the policy-gradient scripts in the report's order, then DQN (its default variant, replay + target)
+SCRIPTS = [*(a for a in ALGORITHMS if a not in DQN_VARIANTS), "dqn"]
 
 
 def _prepare() -> None:
@@ -64,7 +67,7 @@ def measure_project(algorithm: str, steps: int, seed: int, phase_steps: int) -> 
             collect += time.perf_counter() - start
             yield episode
 
-    common.Run.episodes = timed_episodes
+    common.Run.episodes = timed_episodes  # DQN learns within episodes: its share is not measured
     with tempfile.TemporaryDirectory() as results:
         args = module.parser().parse_args(["--total-steps", str(steps), "--results-dir", results])
         job = common.Job(algorithm, module.train, args, seed)
@@ -75,7 +78,7 @@ def measure_project(algorithm: str, steps: int, seed: int, phase_steps: int) -> 
         rows = [line.split(",") for line in job.path(".csv").read_text().splitlines()[1:]]
     done = int(rows[-1][1])
     phase = next(r for r in rows if int(r[1]) >= phase_steps)  # wall_seconds is the last column
-    return {"steps": done, "seconds": seconds, "collect_s": collect, "episodes": len(rows),
+    return {"steps": done, "seconds": seconds, "collect_s": collect or None, "episodes": len(rows),
             "phase_steps": int(phase[1]), "phase_seconds": float(phase[-1]), "peak_mb": _peak_mb()}
 
 
@@ -110,7 +113,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200_000, help="steps of the project's loop")
     parser.add_argument("--reference-steps", type=int, default=20_000, help="steps of the reference")
     parser.add_argument("--seed", type=int, default=42)
-    parser.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(ALGORITHMS))
+    parser.add_argument("--algorithms", nargs="+", choices=SCRIPTS, default=SCRIPTS)
     parser.add_argument("--readme", type=Path, default=None,
                         help="also put the table into this file's <!-- benchmark --> block")
     args = parser.parse_args()
@@ -128,7 +131,8 @@ def main() -> None:
         ref = in_fresh_process(measure_reference, algorithm, args.reference_steps, args.seed)
         ours_rate, ref_rate = ours["steps"] / ours["seconds"], ref["steps"] / ref["seconds"]
         phase_rate = ours["phase_steps"] / ours["phase_seconds"]
-        collect = f"{ours['collect_s'] / ours['seconds']:.0%} / {ref['collect_s'] / ref['seconds']:.0%}"
+        share = "-" if ours["collect_s"] is None else f"{ours['collect_s'] / ours['seconds']:.0%}"
+        collect = f"{share} / {ref['collect_s'] / ref['seconds']:.0%}"
         memory = f"{ours['peak_mb']:.0f} / {ref['peak_mb']:.0f}"
         lines.append(f"| {algorithm} | {ours_rate:,.0f} | {ref_rate:,.0f} | {ours_rate / ref_rate:.1f}x "
                      f"| {phase_rate / ref_rate:.1f}x | {collect} | {memory} |")
