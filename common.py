@@ -712,6 +712,7 @@ def _worker(jobs: mp.Queue, events: mp.Queue) -> None:
         def report(steps: int, returns: list[float], index: int = index) -> None:
             events.put(("progress", index, steps, returns))
 
+        events.put(("start", index, os.getpid()))
         status, error = execute(job, stop, report)
         events.put(("done", index, status, error))
 
@@ -753,21 +754,45 @@ def _run_in_processes(jobs: list[Job], workers: int, stop: StopFlag, progress: P
 
     stop.on_signal = forward
     results: dict[int, Outcome] = {}
+    running: dict[int, int] = {}  # job index: pid of the worker running it
     while len(results) < len(jobs):
         try:
             event = events.get(timeout=0.5)
         except queue.Empty:
             if not any(p.is_alive() for p in procs):
-                break  # stopped early (interrupted) or a worker died
+                break  # stopped early (interrupted) or the workers died
             continue
-        if event[0] == "progress":
+        if event[0] == "start":
+            running[event[1]] = event[2]
+        elif event[0] == "progress":
             progress.advance(event[2], event[3])
         else:
             results[event[1]] = Outcome(jobs[event[1]], event[2], event[3])
             progress.run_finished()
     for p in procs:
         p.join(timeout=5)
+    if not stop():  # not interrupted, yet runs are missing: their worker died (killed, out of memory)
+        exit_codes = {p.pid: p.exitcode for p in procs}
+        for i, job in enumerate(jobs):
+            if i in results:
+                continue
+            if i in running:
+                error = f"its worker process died (exit code {exit_codes.get(running[i])})"
+                mark_failed(job, error)
+            else:
+                error = "not run: the worker processes died"
+            results[i] = Outcome(job, "failed", error)
     return [results[i] for i in sorted(results)]
+
+
+def mark_failed(job: Job, error: str) -> None:
+    """Record in a run's JSON that it failed without ending itself (its process was killed)."""
+    try:
+        info = json.loads(job.path(".json").read_text())
+    except (OSError, ValueError):
+        return
+    info.update(status="failed", error=error, end_time=_now())
+    write_json(job.path(".json"), info)
 
 
 def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) -> int:

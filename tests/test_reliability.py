@@ -211,3 +211,21 @@ def test_checked_flag_types_reject_what_they_should():
     assert common.unit_interval("1") == 1.0
     with pytest.raises(argparse.ArgumentTypeError):
         common.positive_float("nan")
+
+
+def test_a_killed_worker_fails_its_run_and_the_others_complete(tmp_path):
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    proc = start("a2c.py", tmp_path, "--total-steps", "15000", "--runs", "2", "--workers", "2")
+    wait_for_rows([folder / "seed_42.csv", folder / "seed_43.csv"], 20)
+    workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    pids = [int(pid) for pid in workers
+            if "multiprocessing" in Path(f"/proc/{pid}/cmdline").read_text()
+            and "resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_text()]
+    assert len(pids) == 2, workers
+    os.kill(pids[0], signal.SIGKILL)
+    proc.wait(timeout=120)
+    stderr = proc.stderr.read()
+    assert proc.returncode == 1, stderr
+    statuses = sorted(read_json(folder / f"seed_{seed}.json")["status"] for seed in (42, 43))
+    assert statuses == ["completed", "failed"]
+    assert "worker process died (exit code -9)" in stderr
