@@ -247,7 +247,8 @@ def saver(out_dir: Path, formats: list[str], written: list[Path]) -> Callable:
     def save(fig, stem: str) -> None:
         for fmt in formats:
             path = out_dir / f"{stem}.{fmt}"
-            fig.savefig(path, dpi=150, bbox_inches="tight")
+            metadata = {"CreationDate": None} if fmt == "pdf" else None  # same runs, same files
+            fig.savefig(path, dpi=150, bbox_inches="tight", metadata=metadata)
             written.append(path)
         plt.close(fig)
 
@@ -459,16 +460,26 @@ def sweep_main(args: argparse.Namespace) -> int:
     written = plot_sweeps(sweeps, summaries, grid, args.window, out_dir, args.formats)
     for sweep, rows in zip(sweeps, summaries, strict=True):
         written += write_summary(rows, out_dir, args.window, stem=f"summary_{sweep.name}", row_name="setting")
-        if args.readme is not None:
-            from common import replace_block
-
-            replace_block(args.readme, f"sweep-{sweep.name}",
-                          (out_dir / f"summary_{sweep.name}.md").read_text())
+        if args.readme is not None and not update_readme(args.readme, f"sweep-{sweep.name}",
+                                                         out_dir / f"summary_{sweep.name}.md"):
+            return 1
         for a in sweep.settings:
             for reason in a.incomplete:
                 print(f"{sweep.name} {a.name}: left out, {reason}", file=sys.stderr)
     print(f"wrote {len(written)} files to {out_dir}", file=sys.stderr)
     return 0
+
+
+def update_readme(readme: Path, block: str, table: Path) -> bool:
+    """Put ``table`` into the README's block; False (with the reason printed) when it cannot."""
+    from common import replace_block
+
+    try:
+        replace_block(readme, block, table.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"plot_results.py: error: {exc}", file=sys.stderr)
+        return False
+    return True
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -517,10 +528,8 @@ def main(argv: list[str] | None = None) -> int:
     summaries = [summarize(a, grid, args.window) for a in algorithms]
     written = plot(algorithms, summaries, grid, args.window, out_dir, args.formats, args.env_id)
     written += write_summary(summaries, out_dir, args.window)
-    if args.readme is not None:
-        from common import replace_block
-
-        replace_block(args.readme, "summary", (out_dir / "summary.md").read_text())
+    if args.readme is not None and not update_readme(args.readme, "summary", out_dir / "summary.md"):
+        return 1
     for a in algorithms:
         for reason in a.incomplete:
             print(f"{a.name}: left out, {reason}", file=sys.stderr)
