@@ -1,10 +1,13 @@
 """sweep.py: the grid, the runs it writes, and the same rows on Ray as here."""
 
 import os
+import signal
+import subprocess
 import sys
+import time
 
 import pytest
-from helpers import read_json, read_rows, run_script, without_wall_time
+from helpers import ROOT, read_json, read_rows, run_script, without_wall_time
 
 import sweep
 
@@ -53,9 +56,13 @@ def test_the_same_sweep_again_skips_its_completed_runs(local_sweep):
     assert sweep_rows(local_sweep) == before
 
 
-def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
+def require_ray() -> None:
     if not os.environ.get("REQUIRE_RAY"):  # CI sets it, so that a missing Ray fails there
         pytest.importorskip("ray")
+
+
+def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
+    require_ray()
     result = run_script("sweep.py", *GRID, "--results-dir", str(tmp_path), "--ray", "local", "--workers", "2",
                         timeout=600)
     assert result.returncode == 0, result.stderr
@@ -63,6 +70,46 @@ def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
     info = read_json(tmp_path / "sweeps/a2c_entropy-entropy_coef/CartPole-v1/entropy_coef=0/seed_42.json")
     assert info["status"] == "completed"
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path):
+    require_ray()
+    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "60000", "--quiet"]
+    node = tmp_path / "node"  # the Ray tasks' temporary folders, where runs write until they end
+    node.mkdir()
+    env = {**os.environ, "TMPDIR": str(node), "RAY_TMPDIR": "/tmp"}
+    command = [sys.executable, str(ROOT / "sweep.py"), *flags, "--ray", "local", "--workers", "2",
+               "--results-dir", str(tmp_path / "ray")]
+    proc = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        csvs = list(node.glob("*/CartPole-v1/*/seed_42.csv"))
+        if len(csvs) == 2 and all(p.read_text().count("\n") > 100 for p in csvs):
+            break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    stderr = proc.stderr.read()
+    assert proc.returncode == 130, stderr
+    root = tmp_path / "ray" / "sweeps" / "a2c-n_step" / "CartPole-v1"
+    for setting in ("n_step=1", "n_step=5"):
+        info = read_json(root / setting / "seed_42.json")
+        assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
+        rows = read_rows(root / setting / "seed_42.csv")
+        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 60000
+    # the same command resumes on Ray; the rows are those of a local sweep never interrupted
+    resumed = run_script("sweep.py", *flags, "--ray", "local", "--workers", "2",
+                         "--results-dir", str(tmp_path / "ray"), timeout=600)
+    assert resumed.returncode == 0 and "resuming" in resumed.stderr, resumed.stderr
+    straight = run_script("sweep.py", *flags, "--results-dir", str(tmp_path / "local"))
+    assert straight.returncode == 0, straight.stderr
+    for setting in ("n_step=1", "n_step=5"):
+        assert read_json(root / setting / "seed_42.json")["status"] == "completed"
+        assert not (root / setting / "seed_42.ckpt").exists()
+        local = tmp_path / "local" / "sweeps" / "a2c-n_step" / "CartPole-v1" / setting / "seed_42.csv"
+        ray_rows = read_rows(root / setting / "seed_42.csv")
+        assert without_wall_time(ray_rows) == without_wall_time(read_rows(local))
 
 
 def test_ray_missing_says_what_to_install(tmp_path, monkeypatch, capsys):
