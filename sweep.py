@@ -59,8 +59,8 @@ def build_parser() -> common.ArgumentParser:
     parser.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
                         help="a hyperparameter flag of the script and its values (repeatable)")
     parser.add_argument("--name", default=None,
-                        help="the sweep's folder under <results-dir>/sweeps "
-                             "(default: the algorithm and the swept flags)")
+                        help="the sweep's folder under <results-dir>/sweeps; "
+                             "None: <algorithm>-<swept flags>, e.g. a2c-n_step")
     parser.add_argument("--ray", default=None, metavar="local|auto|ADDRESS",
                         help="run on Ray: a local instance, the cluster this machine belongs to, "
                              "or the cluster at ADDRESS")
