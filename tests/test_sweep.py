@@ -145,9 +145,10 @@ def test_several_grids_form_a_product(tmp_path):
     (["--grid", "entropy_coef=0.1", "--entropy-coef", "0.2"], "swept"),
     (["--grid", "lr=1e-3", "--grid", "lr=1e-4"], "twice"),
 ])
-def test_bad_grid_one_line_exit_2_nothing_written(tmp_path, flags, named):
-    result = run_script("sweep.py", "a2c_entropy", *flags, "--results-dir", str(tmp_path / "results"))
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and named in lines[0], result.stderr
+def test_bad_grid_one_line_exit_2_nothing_written(tmp_path, capsys, flags, named):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["a2c_entropy", *flags, "--results-dir", str(tmp_path / "results")])
+    assert exit_info.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0], lines
     assert not (tmp_path / "results").exists()
