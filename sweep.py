@@ -28,6 +28,7 @@ import importlib
 import itertools
 import logging
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -192,6 +193,18 @@ def run_remote(job: common.Job, files: dict[str, bytes], coordinator) -> tuple[s
         return status, error, read_files(here)
 
 
+def check_reachable(address: str) -> None:
+    """Fail at once, not after Ray's long retries, when nothing listens at a HOST:PORT address."""
+    if address in ("local", "auto") or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except (OSError, ValueError) as exc:
+        raise SweepError(f"nothing answers at {address} ({exc}); is the cluster's head started "
+                         "(ray start --head)?") from None
+
+
 def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
     """Runs jobs as Ray tasks of one CPU each and writes their files here as each ends."""
 
@@ -201,13 +214,16 @@ def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
         options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
                    "runtime_env": {"working_dir": str(ROOT),
                                    "excludes": ["results", "reproduced", ".git", ".venv", "*.ckpt"]}}
+        check_reachable(address)
         try:
             if address == "local":
                 ray.init(num_cpus=workers, **options)
             else:
                 ray.init(address=address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise SweepError(f"cannot connect to Ray at {address}: {exc}") from None
+            raise SweepError(f"cannot connect to Ray at {address}: {exc} (a cluster with token "
+                             "authentication also needs RAY_AUTH_MODE=token and its token; see "
+                             "README)") from None
         stop.install()  # after ray.init, so that SIGINT and SIGTERM stop the runs at an episode's end
         progress = common.Progress(jobs, quiet)
         try:

@@ -25,10 +25,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from plot_results import ALGORITHMS, DQN_VARIANTS  # noqa: E402
-
-# the policy-gradient scripts in the report's order, then DQN (its default variant, replay + target)
-SCRIPTS = [*(a for a in ALGORITHMS if a not in DQN_VARIANTS), "dqn"]
+# the policy-gradient scripts in the report's order, then DQN (its default variant, replay + target);
+# named here rather than taken from plot_results, whose scipy import would weigh on every measured
+# process's memory
+SCRIPTS = ["reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn"]
 
 
 def _prepare() -> None:

@@ -112,6 +112,15 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         assert without_wall_time(ray_rows) == without_wall_time(read_rows(local))
 
 
+def test_ray_address_where_nothing_listens_is_a_quick_one_line_error(tmp_path, capsys):
+    require_ray()
+    started = time.monotonic()
+    status = sweep.main([*GRID, "--results-dir", str(tmp_path), "--ray", "127.0.0.1:1"])
+    assert status == 1 and time.monotonic() - started < 30
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "nothing answers at 127.0.0.1:1" in lines[0], lines
+
+
 def test_ray_missing_says_what_to_install(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray now fails as if it were not installed
     with pytest.raises(SystemExit) as exit_info:
