@@ -46,11 +46,12 @@ def run_ablations(args, readme: list[str]) -> int:
              *(["--force"] if args.force else []), *(["--quiet"] if args.quiet else [])]
     folders: dict[str, list[str]] = {}
     for script, grid in ABLATIONS:
-        status = sweep.main([script, "--grid", grid, *flags])
+        flag = grid.split("=")[0]
+        name = f"{script}-{flag}"  # the README's blocks are named after it
+        status = sweep.main([script, "--grid", grid, "--name", name, *flags])
         if status != 0:
             return status
-        flag = grid.split("=")[0]
-        folders.setdefault(flag, []).append(str(args.results_dir / "sweeps" / f"{script}-{flag}"))
+        folders.setdefault(flag, []).append(str(args.results_dir / "sweeps" / name))
     for sweep_folders in folders.values():
         status = plot_results.main(["--sweep", *sweep_folders, *readme])
         if status != 0:

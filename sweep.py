@@ -49,6 +49,7 @@ class Axis:
     """One swept flag: its values as typed and the script flags that give each."""
 
     dest: str  # the script's argument, e.g. entropy_coef
+    options: list[str]  # its option strings, e.g. ["--entropy-coef"]
     values: list[str]
     flags: list[list[str]]
 
@@ -88,8 +89,8 @@ def parse_axis(text: str, script: str, script_parser: argparse.ArgumentParser,
         choice = {"true": [on], "false": [off]}
         if any(v not in choice for v in values):
             parser.error(f"argument --grid: {name} is a switch; its values are true and false")
-        return Axis(dest, values, [choice[v] for v in values])
-    return Axis(dest, values, [[action.option_strings[0], v] for v in values])
+        return Axis(dest, action.option_strings, values, [choice[v] for v in values])
+    return Axis(dest, action.option_strings, values, [[action.option_strings[0], v] for v in values])
 
 
 def build_jobs(args: argparse.Namespace, fixed: list[str],
@@ -101,8 +102,7 @@ def build_jobs(args: argparse.Namespace, fixed: list[str],
     if len({a.dest for a in axes}) < len(axes):
         parser.error("argument --grid: a flag is given twice")
     for axis in axes:
-        options = next(a.option_strings for a in script_parser._actions if a.dest == axis.dest)
-        if any(flag.split("=")[0] in options for flag in fixed):
+        if any(flag.split("=")[0] in axis.options for flag in fixed):
             parser.error(f"argument --grid: {axis.dest} is swept, so it cannot also be given as a flag")
     base = script_parser.parse_args(fixed)
     common.check_env_id(script_parser, base.env_id)
@@ -231,13 +231,14 @@ def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
             stop.on_signal = lambda signum: coordinator.request_stop.remote()
             task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
             pending = {task.remote(job, read_files(job), coordinator): i for i, job in enumerate(jobs)}
-            outcomes = {}
+            outcomes: dict[int, common.Outcome] = {}
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.5)
                 for steps, returns in ray.get(coordinator.drain.remote()):
                     progress.advance(steps, returns)
                 for ref in done:
-                    job = jobs[pending.pop(ref)]
+                    index = pending.pop(ref)
+                    job = jobs[index]
                     try:
                         status, error, files = ray.get(ref)
                     except ray.exceptions.RayError as exc:
@@ -247,9 +248,9 @@ def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
                         continue
                     if files:
                         write_files(job, files)
-                    outcomes[id(job)] = common.Outcome(job, status, error)
+                    outcomes[index] = common.Outcome(job, status, error)
                     progress.run_finished()
-            return [outcomes[id(j)] for j in jobs if id(j) in outcomes]
+            return [outcomes[i] for i in sorted(outcomes)]
         finally:
             progress.close()
             ray.shutdown()
@@ -271,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             parser.error(RAY_MISSING)
     jobs, sweep_dir, description = build_jobs(args, fixed, parser)
-    _, _, error = common.plan(jobs, args.force)
+    _, _, error = common.plan(jobs, args.force)  # before sweep.json: a refused sweep writes nothing
     if error:
         parser.error(error)
     sweep_dir.mkdir(parents=True, exist_ok=True)
