@@ -35,6 +35,8 @@ Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tens
 class ReplayBuffer:
     """The last ``capacity`` transitions ``(s, a, r, s', terminated)`` in a ring of NumPy arrays."""
 
+    FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")  # the arrays, in a Batch's order
+
     def __init__(self, capacity: int, obs_dim: int) -> None:
         self.capacity, self.size, self.next = capacity, 0, 0
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
@@ -63,17 +65,15 @@ class ReplayBuffer:
     def _batch(self, index: np.ndarray) -> Batch:
         """Tensors ``obs (B, obs_dim)``, ``actions (B,)``, ``rewards (B,)``, ``next_obs (B, obs_dim)``,
         ``terminated (B,)`` (1.0 where s' is terminal)."""
-        return tuple(torch.from_numpy(a[index]) for a in
-                     (self.obs, self.actions, self.rewards, self.next_obs, self.terminated))
+        return tuple(torch.from_numpy(getattr(self, name)[index]) for name in self.FIELDS)
 
     def state_dict(self) -> dict:
-        arrays = ("obs", "actions", "rewards", "next_obs", "terminated")
         return {"size": self.size, "next": self.next,
-                **{name: torch.from_numpy(getattr(self, name).copy()) for name in arrays}}
+                **{name: torch.from_numpy(getattr(self, name).copy()) for name in self.FIELDS}}
 
     def load_state_dict(self, state: dict) -> None:
         self.size, self.next = state["size"], state["next"]
-        for name in ("obs", "actions", "rewards", "next_obs", "terminated"):
+        for name in self.FIELDS:
             getattr(self, name)[:] = state[name].numpy()
 
 

@@ -39,11 +39,11 @@ ABLATIONS = [  # (script, --grid); sweeps over the same flag share one figure
 ]
 
 
-def run_ablations(args, readme: list[str]) -> int:
-    """The ablation sweeps, then their figures; returns the exit status."""
-    flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
-             "--results-dir", str(args.results_dir), "--workers", str(args.workers), "--gzip",
-             *(["--force"] if args.force else []), *(["--quiet"] if args.quiet else [])]
+def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
+    """The ablation sweeps (each run with ``run_flags``, as in the main experiment), then their
+    figures; returns the exit status."""
+    flags = [*run_flags, "--workers", str(args.workers), *(["--force"] if args.force else []),
+             *(["--quiet"] if args.quiet else [])]
     folders: dict[str, list[str]] = {}
     for script, grid in ABLATIONS:
         flag = grid.split("=")[0]
@@ -85,7 +85,7 @@ def main() -> None:
     if status == 0:
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     if status == 0 and args.ablations:
-        status = run_ablations(args, readme)
+        status = run_ablations(args, flags, readme)
     sys.exit(status)
 
 
