@@ -1,62 +1,65 @@
-"""Basic Actor-Critic (AC), the report's Algorithm 1, on one environment.
+"""Basic Actor-Critic (AC), the report's Algorithm 1.
 
 One update per finished episode. The critic V regresses the n-step target
 Q_n(s_t, a_t) = sum_{k<n} gamma^k r_{t+k} + gamma^n V(s_{t+n}), held constant; the actor weights
 each log-probability by Q_n itself (no baseline).
+The seeds of one command train together, each exactly its own run (see engine.py).
 """
 
-import argparse
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import torch
-from torch import nn
 from torch.distributions import Categorical
 
+import cli
 import common
+import engine
 
 
-def losses(policy: nn.Module, value: nn.Module, episode: common.Episode,
-           args: argparse.Namespace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Actor loss and critic loss (scalars) of one episode, and the policy's entropy per step (T,)."""
-    observations = torch.from_numpy(episode.observations)  # (T + 1, obs_dim): s_0 .. s_T
-    actions = torch.from_numpy(episode.actions)  # (T,)
+def losses(policy: common.StackedMLP, value: common.StackedMLP,
+           episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Actor and critic losses of each run's episode ``(G,)``, and the policy's entropy per step
+    ``(G, P)``."""
+    args = episodes.args  # each run's flags, (G,)
+    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then padding
 
     # Critic: V(s_0) .. V(s_T) in one pass, then the n-step targets from detached values.
-    values = value(observations).squeeze(-1)
-    q_n = torch.from_numpy(common.n_step_targets(
-        episode.rewards, values.detach().numpy(), args.gamma, args.n_step, episode.terminated,
-    )).float()
-    value_loss = ((q_n - values[:-1]) ** 2).sum()
+    values = value(observations, episodes.runs).squeeze(-1)  # (G, P + 1)
+    q_n = episodes.n_step_targets(values.detach(), args.gamma, args.n_step)  # (G, P)
+    value_loss = (((q_n - values[:, :-1]) ** 2) * episodes.mask).sum(-1)
 
     # Actor: weight each log pi(a_t|s_t) by the n-step estimate Q_n.
-    dist = Categorical(logits=policy(observations[:-1]))
-    policy_loss = -(q_n * dist.log_prob(actions)).sum()
+    dist = Categorical(logits=policy(observations[:, :-1], episodes.runs))
+    policy_loss = -(q_n * dist.log_prob(episodes.actions) * episodes.mask).sum(-1)
     return policy_loss, value_loss, dist.entropy()
 
 
-def train(args: argparse.Namespace, run: common.Run) -> None:
-    # Networks: policy pi_theta(a|s) and critic V_phi(s). One Adam over both is one Adam for each
-    # (Adam's update of a parameter depends on that parameter's gradient alone); fused is the same
-    # update in one kernel, faster on CPU.
-    policy = common.policy_network(run.obs_dim, run.n_actions, args.hidden_size)
-    value = common.value_network(run.obs_dim, args.hidden_size)
-    optimizer = torch.optim.Adam([*policy.parameters(), *value.parameters()], lr=args.lr, fused=True)
-    run.track(policy=policy, value=value, optimizer=optimizer)
-    sampler = common.FastPolicy(policy)
+def train(runs: engine.Runs) -> None:
+    # Networks: each run's policy pi_theta(a|s) and critic V_phi(s), stacked, initialised from the
+    # run's seed. One Adam over both is one Adam for each (Adam's update of a parameter depends on
+    # that parameter's gradient alone), with each run's own state and learning rate.
+    init, hidden = runs.init_generators(), runs.shared("hidden_size")
+    policy = common.policy_network(runs.obs_dim, runs.n_actions, hidden, init)
+    value = common.value_network(runs.obs_dim, hidden, init)
+    optimizer = common.Adam([*policy.parameters(), *value.parameters()], lr=runs.args.lr)
+    runs.track(policy=policy, value=value, optimizer=optimizer)
 
-    # Each episode is a whole trace s_0, a_0, r_0, ..., s_T sampled with the current policy.
-    for episode in run.episodes(sampler):
-        policy_loss, value_loss, entropy = losses(policy, value, episode, args)
+    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
+    # then takes one update on it (the gradient of its own loss; the sum over runs keeps them apart).
+    for sampled in runs.episodes(policy):
         optimizer.zero_grad()
-        (policy_loss + value_loss).backward()
-        optimizer.step()
-        run.log(policy_loss=policy_loss.item(), value_loss=value_loss.item(),
-                entropy=entropy.mean().item())
+        for episodes in sampled.groups():  # episodes padded to the same length: one batched pass
+            policy_loss, value_loss, entropy = losses(policy, value, episodes)
+            (policy_loss + value_loss).sum().backward()
+            sampled.log(episodes, policy_loss=policy_loss, value_loss=value_loss,
+                        entropy=episodes.mean(entropy))
+        optimizer.step(sampled.runs)
 
 
-def parser() -> common.ArgumentParser:
+def parser() -> cli.ArgumentParser:
     """The command line: the shared flags and the critic's n-step depth."""
-    return common.build_parser("actor_critic", __doc__, n_step=True)
+    return cli.build_parser("actor_critic", __doc__, n_step=True)
 
 
 if __name__ == "__main__":
-    common.main(train, parser())
+    cli.main(train, parser())

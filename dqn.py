@@ -1,4 +1,4 @@
-"""Deep Q-Network (DQN), the report's value-based comparison (section 4.1, Figure 2), on one environment.
+"""Deep Q-Network (DQN), the report's value-based comparison (section 4.1, Figure 2).
 
 Q-learning with a network Q_theta(s, .) and epsilon-greedy exploration; one gradient step on the TD
 error (Q_theta(s, a) - y)^2 every --train-freq environment steps, with the TD target
@@ -16,132 +16,162 @@ Without it, the target uses Q_theta itself.
 The report gives no DQN hyperparameters. The defaults are CleanRL's dqn.py defaults for CartPole-v1.
 Two departures: one hidden layer of --hidden-size units, like this project's other networks, and
 exploration over the first quarter of the run, which is CleanRL's 250,000 steps at this project's
-1M steps.
+1M steps. The seeds of one command train together, each exactly its own run (see engine.py).
 """
 
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
+
 import argparse
-import copy
 
 import numpy as np
 import torch
-import torch.nn.functional as F
-from torch import nn
 
+import cli
 import common
+import engine
 
 Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 
 
 class ReplayBuffer:
-    """The last ``capacity`` transitions ``(s, a, r, s', terminated)`` in a ring of NumPy arrays."""
+    """Each run's last ``capacity[r]`` transitions ``(s, a, r, s', terminated)``, in one ring of
+    NumPy arrays per run."""
 
     FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")  # the arrays, in a Batch's order
 
-    def __init__(self, capacity: int, obs_dim: int) -> None:
-        self.capacity, self.size, self.next = capacity, 0, 0
-        self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
-        self.actions = np.zeros(capacity, dtype=np.int64)
-        self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=np.float32)
+    def __init__(self, capacity: np.ndarray, obs_dim: int) -> None:
+        self.capacity = np.asarray(capacity, dtype=np.int64)
+        runs, longest = len(self.capacity), int(self.capacity.max())
+        self.size, self.next = np.zeros(runs, dtype=np.int64), np.zeros(runs, dtype=np.int64)
+        self.obs = np.zeros((runs, longest, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((runs, longest), dtype=np.int64)
+        self.rewards = np.zeros((runs, longest), dtype=np.float32)
+        self.next_obs = np.zeros((runs, longest, obs_dim), dtype=np.float32)
+        self.terminated = np.zeros((runs, longest), dtype=np.float32)
 
-    def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray,
-            terminated: bool) -> None:
-        """Store one transition, over the oldest one once the buffer is full."""
-        i = self.next
-        self.obs[i], self.actions[i], self.rewards[i] = obs, action, reward
-        self.next_obs[i], self.terminated[i] = next_obs, terminated
-        self.next = (i + 1) % self.capacity
-        self.size = min(self.size + 1, self.capacity)
+    def add(self, runs: np.ndarray, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+            next_obs: np.ndarray, terminated: np.ndarray) -> None:
+        """Store one transition of each of ``runs`` (rows of the ``(R, ...)`` arrays), over its ring's
+        oldest once the ring is full."""
+        i = self.next[runs]
+        self.obs[runs, i], self.next_obs[runs, i] = obs[runs], next_obs[runs]
+        self.actions[runs, i], self.rewards[runs, i] = actions[runs], rewards[runs]
+        self.terminated[runs, i] = terminated[runs]
+        self.next[runs] = (i + 1) % self.capacity[runs]
+        self.size[runs] = np.minimum(self.size[runs] + 1, self.capacity[runs])
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """``batch_size`` transitions drawn uniformly, with replacement, from those stored."""
-        return self._batch(rng.integers(0, self.size, size=batch_size))
+    def sample(self, runs: np.ndarray, batch_size: int, rngs: list[np.random.Generator]) -> Batch:
+        """For each of ``runs``, ``batch_size`` of its transitions, drawn uniformly with replacement
+        with the run's own generator."""
+        return self._batch(runs, np.stack([rngs[r].integers(0, self.size[r], size=batch_size) for r in runs]))
 
-    def newest(self, n: int) -> Batch:
-        """The ``n`` most recent transitions, oldest first."""
-        return self._batch((self.next - n + np.arange(n)) % self.capacity)
+    def newest(self, runs: np.ndarray, n: int) -> Batch:
+        """For each of ``runs``, its ``n`` most recent transitions, oldest first."""
+        return self._batch(runs, (self.next[runs, None] - n + np.arange(n)) % self.capacity[runs, None])
 
-    def _batch(self, index: np.ndarray) -> Batch:
-        """Tensors ``obs (B, obs_dim)``, ``actions (B,)``, ``rewards (B,)``, ``next_obs (B, obs_dim)``,
-        ``terminated (B,)`` (1.0 where s' is terminal)."""
-        return tuple(torch.from_numpy(getattr(self, name)[index]) for name in self.FIELDS)
+    def _batch(self, runs: np.ndarray, index: np.ndarray) -> Batch:
+        """Tensors ``obs (G, B, obs_dim)``, ``actions (G, B)``, ``rewards (G, B)``,
+        ``next_obs (G, B, obs_dim)``, ``terminated (G, B)`` (1.0 where s' is terminal)."""
+        rows = np.asarray(runs)[:, None]
+        return tuple(torch.from_numpy(getattr(self, name)[rows, index]) for name in self.FIELDS)
 
-    def state_dict(self) -> dict:
-        return {"size": self.size, "next": self.next,
-                **{name: torch.from_numpy(getattr(self, name).copy()) for name in self.FIELDS}}
+    def run_state(self, run: int) -> dict:
+        size = int(self.capacity[run])
+        return {"size": int(self.size[run]), "next": int(self.next[run]),
+                **{name: torch.from_numpy(getattr(self, name)[run, :size].copy()) for name in self.FIELDS}}
 
-    def load_state_dict(self, state: dict) -> None:
-        self.size, self.next = state["size"], state["next"]
+    def load_run_state(self, run: int, state: dict) -> None:
+        self.size[run], self.next[run] = state["size"], state["next"]
         for name in self.FIELDS:
-            getattr(self, name)[:] = state[name].numpy()
+            getattr(self, name)[run, : len(state[name])] = state[name].numpy()
 
 
 def td_targets(rewards: torch.Tensor, next_q: torch.Tensor, terminated: torch.Tensor,
-               gamma: float) -> torch.Tensor:
+               gamma: torch.Tensor) -> torch.Tensor:
     """``y = r + gamma * max_a' Q(s', a')``, with no bootstrap where s' is terminal.
 
-    ``rewards``, ``terminated``: ``(B,)``; ``next_q``: ``(B, n_actions)``; returns ``(B,)``."""
-    return rewards + gamma * (1.0 - terminated) * next_q.max(dim=1).values
+    ``rewards``, ``terminated``: ``(G, B)``; ``next_q``: ``(G, B, n_actions)``; ``gamma``: each run's,
+    ``(G, 1)``; returns ``(G, B)``."""
+    return rewards + gamma * (1.0 - terminated) * next_q.max(dim=-1).values
 
 
-def q_loss(q_network: nn.Module, target_network: nn.Module, batch: Batch, gamma: float) -> torch.Tensor:
-    """Mean squared TD error of a minibatch (scalar), with the TD target held constant."""
+def q_loss(q_network: common.StackedMLP, target_network: common.StackedMLP, batch: Batch,
+           runs: torch.Tensor | None, gamma: torch.Tensor) -> torch.Tensor:
+    """Each run's mean squared TD error over its minibatch ``(G,)``, with the TD target held constant."""
     obs, actions, rewards, next_obs, terminated = batch
     with torch.no_grad():
-        targets = td_targets(rewards, target_network(next_obs), terminated, gamma)
-    q_taken = q_network(obs).gather(1, actions[:, None]).squeeze(1)  # Q_theta(s, a), (B,)
-    return F.mse_loss(q_taken, targets)
+        targets = td_targets(rewards, target_network(next_obs, runs), terminated, gamma)
+    q_taken = q_network(obs, runs).gather(-1, actions[..., None]).squeeze(-1)  # Q_theta(s, a), (G, B)
+    return ((q_taken - targets) ** 2).mean(-1)
 
 
-def epsilon(step: int, args: argparse.Namespace) -> float:
-    """Exploration rate at env step ``step``: linear from --start-e to --end-e over the first
-    --exploration-fraction of the run, then constant."""
-    progress = min(1.0, step / (args.exploration_fraction * args.total_steps))
+def epsilon(steps: np.ndarray, args: argparse.Namespace) -> np.ndarray:
+    """Each run's exploration rate at its env step ``steps``: linear from --start-e to --end-e over
+    the first --exploration-fraction of the run, then constant."""
+    progress = np.minimum(1.0, steps / (args.exploration_fraction * args.total_steps))
     return args.start_e + progress * (args.end_e - args.start_e)
 
 
-def train(args: argparse.Namespace, run: common.Run) -> None:
-    # Networks: Q_theta(s, .), one value per action, and the target network (Q_theta itself without
-    # one). Without replay the buffer only holds the transitions since the last update.
-    q_network = common.mlp([run.obs_dim, args.hidden_size, run.n_actions])
-    target_network = copy.deepcopy(q_network) if args.target_network else q_network
-    optimizer = torch.optim.Adam(q_network.parameters(), lr=args.lr, fused=True)
-    buffer = ReplayBuffer(args.buffer_size if args.replay else args.train_freq, run.obs_dim)
-    run.track(q_network=q_network, target_network=target_network, optimizer=optimizer, buffer=buffer)
-    greedy = common.FastPolicy(q_network)
+def train(runs: engine.Runs) -> None:
+    # Networks: each run's Q_theta(s, .), one value per action, stacked and initialised from the
+    # run's seed, and its target copy: refreshed every --target-update steps, or after every update
+    # for runs without a target network (their target is then Q_theta itself). Without replay a
+    # run's ring only holds the transitions since its last update.
+    args = runs.args
+    q_network = common.policy_network(runs.obs_dim, runs.n_actions, runs.shared("hidden_size"),
+                                      runs.init_generators())
+    target_network = q_network.copy()
+    optimizer = common.Adam(q_network.parameters(), lr=args.lr)
+    buffer = ReplayBuffer(np.where(args.replay, args.buffer_size, args.train_freq), runs.obs_dim)
+    runs.track(q_network=q_network, target_network=target_network, optimizer=optimizer, buffer=buffer)
+    replay, batch_size = runs.shared("replay"), runs.shared("batch_size")  # the batch's minibatch shape
+    train_freq = runs.shared("train_freq")
+    gamma = torch.tensor(args.gamma, dtype=torch.float32)[:, None]  # (R, 1)
+    loss_sum, updates = np.zeros(runs.size), np.zeros(runs.size, dtype=np.int64)  # this episode's
 
-    for obs in run.episode_starts():
-        done, losses = False, []
-        while not done:
-            # Act epsilon-greedily with respect to Q_theta.
-            explore = epsilon(run.env_steps, args)
-            if run.rng.random() < explore:
-                action = int(run.rng.integers(run.n_actions))
+    obs = runs.first_observations()
+    while runs.in_episode.any():
+        # Act epsilon-greedily with respect to Q_theta, each run with its own epsilon and generator.
+        explore = epsilon(runs.env_steps, args)
+        actions = q_network.outputs(obs).argmax(1)
+        for r in np.flatnonzero(runs.in_episode):
+            if runs.rngs[r].random() < explore[r]:
+                actions[r] = runs.rngs[r].integers(runs.n_actions)
+        next_obs, rewards, terminated, truncated = runs.step(actions)
+        steps = runs.env_steps
+
+        # Store each run's transition; only a true terminal state stops the bootstrap.
+        stepped = np.flatnonzero(runs.stepped)
+        buffer.add(stepped, obs, actions, rewards, next_obs, terminated)
+
+        # Learn: one gradient step on a minibatch for each run at one of its --train-freq steps.
+        learning = runs.stepped & (steps > args.learning_starts) & (steps % args.train_freq == 0)
+        learners = np.flatnonzero(learning)
+        if len(learners):
+            if replay:
+                batch = buffer.sample(learners, batch_size, runs.rngs)
             else:
-                action = int(greedy.outputs(obs).argmax())
-            next_obs, reward, terminated, truncated = run.step(action)
+                batch = buffer.newest(learners, train_freq)  # exactly the transitions since the last update
+            index = None if len(learners) == runs.size else torch.from_numpy(learners)
+            loss = q_loss(q_network, target_network, batch, index, gamma[learners])
+            optimizer.zero_grad()
+            loss.sum().backward()  # the sum of the runs' own losses: each run's own gradient
+            optimizer.step(learners)
+            loss_sum[learners] += loss.detach().numpy()
+            updates[learners] += 1
 
-            # Store the transition; only a true terminal state stops the bootstrap.
-            buffer.add(obs, action, reward, next_obs, terminated)
-            obs, done, step = next_obs, terminated or truncated, run.env_steps
+        # Refresh the target networks with a copy of Q_theta.
+        refresh = np.where(args.target_network,
+                           runs.stepped & (steps > args.learning_starts) & (steps % args.target_update == 0),
+                           learning)
+        if refresh.any():
+            target_network.copy_runs(q_network, np.flatnonzero(refresh))
 
-            # Learn: one gradient step on a minibatch every --train-freq steps.
-            if step > args.learning_starts and step % args.train_freq == 0:
-                if args.replay:
-                    batch = buffer.sample(args.batch_size, run.rng)
-                else:
-                    batch = buffer.newest(args.train_freq)  # exactly the transitions since the last update
-                loss = q_loss(q_network, target_network, batch, args.gamma)
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
-                losses.append(loss.item())
-
-            # Refresh the target network with a copy of Q_theta.
-            if args.target_network and step > args.learning_starts and step % args.target_update == 0:
-                target_network.load_state_dict(q_network.state_dict())
-        run.log(q_loss=float(np.mean(losses)) if losses else None, epsilon=explore)
+        # Each run whose episode ended logs it, then starts its next one.
+        for r in np.flatnonzero(runs.stepped & (terminated | truncated)):
+            runs.log(r, q_loss=loss_sum[r] / updates[r] if updates[r] else None, epsilon=float(explore[r]))
+            loss_sum[r], updates[r] = 0.0, 0
+        obs = runs.next_episodes()
 
 
 def variant(args: argparse.Namespace) -> str:
@@ -150,30 +180,32 @@ def variant(args: argparse.Namespace) -> str:
     return "_".join(["dqn", *parts]) if parts else "dqn_naive"
 
 
-def parser() -> common.ArgumentParser:
+def parser() -> cli.ArgumentParser:
     """The command line: the shared flags and DQN's."""
-    p = common.build_parser("dqn", __doc__, lr=2.5e-4)
+    p = cli.build_parser("dqn", __doc__, lr=2.5e-4)
     p.add_argument("--replay", action=argparse.BooleanOptionalAction, default=True,
                    help="experience replay")
     p.add_argument("--target-network", action=argparse.BooleanOptionalAction, default=True,
                    help="a target network for the TD target")
-    p.add_argument("--buffer-size", type=common.positive_int, default=10_000,
+    p.add_argument("--buffer-size", type=cli.positive_int, default=10_000,
                    help="transitions the replay buffer holds")
-    p.add_argument("--batch-size", type=common.positive_int, default=128,
+    p.add_argument("--batch-size", type=cli.positive_int, default=128,
                    help="transitions per minibatch, with replay")
-    p.add_argument("--learning-starts", type=common.nonnegative_int, default=10_000,
+    p.add_argument("--learning-starts", type=cli.nonnegative_int, default=10_000,
                    help="env steps before the first update")
-    p.add_argument("--train-freq", type=common.positive_int, default=10,
+    p.add_argument("--train-freq", type=cli.positive_int, default=10,
                    help="env steps between two updates")
-    p.add_argument("--target-update", type=common.positive_int, default=500,
+    p.add_argument("--target-update", type=cli.positive_int, default=500,
                    help="env steps between two copies of Q_theta into the target network")
-    p.add_argument("--start-e", type=common.probability, default=1.0, help="initial exploration rate")
-    p.add_argument("--end-e", type=common.probability, default=0.05, help="final exploration rate")
-    p.add_argument("--exploration-fraction", type=common.unit_interval, default=0.25,
+    p.add_argument("--start-e", type=cli.probability, default=1.0, help="initial exploration rate")
+    p.add_argument("--end-e", type=cli.probability, default=0.05, help="final exploration rate")
+    p.add_argument("--exploration-fraction", type=cli.unit_interval, default=0.25,
                    help="part of the run over which epsilon decays linearly")
     p.variant = variant
+    # runs that train together share their minibatches' shape, which these flags set
+    p.batch_flags = ("env_id", "hidden_size", "replay", "batch_size", "train_freq")
     return p
 
 
 if __name__ == "__main__":
-    common.main(train, parser())
+    cli.main(train, parser())

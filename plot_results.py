@@ -470,10 +470,20 @@ def sweep_main(args: argparse.Namespace) -> int:
     return 0
 
 
+def replace_block(path: Path, name: str, text: str) -> None:
+    """Replace what stands between ``<!-- name:start -->`` and ``<!-- name:end -->`` in ``path``
+    (a README whose tables are generated, not typed)."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    content = path.read_text()
+    if start not in content or end not in content:
+        raise ValueError(f"{path} has no {start} ... {end} block")
+    head, rest = content.split(start, 1)
+    _, tail = rest.split(end, 1)
+    path.write_text(f"{head}{start}\n{text.rstrip()}\n{end}{tail}")
+
+
 def update_readme(readme: Path, block: str, table: Path) -> bool:
     """Put ``table`` into the README's block; False (with the reason printed) when it cannot."""
-    from common import replace_block
-
     try:
         replace_block(readme, block, table.read_text())
     except (OSError, ValueError) as exc:
@@ -483,7 +493,7 @@ def update_readme(readme: Path, block: str, table: Path) -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from common import ArgumentParser, HelpFormatter, positive_int
+    from cli import ArgumentParser, HelpFormatter, positive_int
 
     parser = ArgumentParser(prog="plot_results.py", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--results-dir", type=Path, default=Path("results"), help="root of the results")

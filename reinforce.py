@@ -1,53 +1,57 @@
-"""REINFORCE, the report's section 2.2, on one environment.
+"""REINFORCE, the report's section 2.2.
 
 One update per finished episode: the policy gradient with the Monte-Carlo reward-to-go
 G_t = sum_{k>=0} gamma^k r_{t+k} as the weight of log pi(a_t|s_t). No critic, no baseline.
+The seeds of one command train together, each exactly its own run (see engine.py).
 """
 
-import argparse
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import torch
-from torch import nn
 from torch.distributions import Categorical
 
+import cli
 import common
+import engine
 
 
-def losses(policy: nn.Module, episode: common.Episode,
-           args: argparse.Namespace) -> tuple[torch.Tensor, torch.Tensor]:
-    """Policy loss (scalar) of one episode, and the policy's entropy per step (T,)."""
-    observations = torch.from_numpy(episode.observations)  # (T + 1, obs_dim): s_0 .. s_T
-    actions = torch.from_numpy(episode.actions)  # (T,)
+def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor]:
+    """Policy loss of each run's episode ``(G,)``, and the policy's entropy per step ``(G, P)``."""
+    args = episodes.args  # each run's flags, (G,)
+    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then padding
 
     # Monte-Carlo estimate of Q(s_t, a_t): the discounted reward-to-go G_t.
-    returns = torch.from_numpy(common.discounted_returns(episode.rewards, args.gamma)).float()
+    returns = episodes.discounted_returns(args.gamma)  # (G, P)
 
-    # Policy gradient: weight each log pi(a_t|s_t) by G_t.
-    dist = Categorical(logits=policy(observations[:-1]))
-    policy_loss = -(returns * dist.log_prob(actions)).sum()
+    # Policy gradient: weight each log pi(a_t|s_t) by G_t, over the episode's own steps.
+    dist = Categorical(logits=policy(observations[:, :-1], episodes.runs))
+    policy_loss = -(returns * dist.log_prob(episodes.actions) * episodes.mask).sum(-1)
     return policy_loss, dist.entropy()
 
 
-def train(args: argparse.Namespace, run: common.Run) -> None:
-    # Network: policy pi_theta(a|s); fused Adam is the usual Adam update in one kernel, faster on CPU.
-    policy = common.policy_network(run.obs_dim, run.n_actions, args.hidden_size)
-    optimizer = torch.optim.Adam(policy.parameters(), lr=args.lr, fused=True)
-    run.track(policy=policy, optimizer=optimizer)
-    sampler = common.FastPolicy(policy)
+def train(runs: engine.Runs) -> None:
+    # Network: each run's policy pi_theta(a|s), stacked, initialised from the run's seed; Adam with
+    # each run's own state and learning rate.
+    policy = common.policy_network(runs.obs_dim, runs.n_actions, runs.shared("hidden_size"),
+                                   runs.init_generators())
+    optimizer = common.Adam(policy.parameters(), lr=runs.args.lr)
+    runs.track(policy=policy, optimizer=optimizer)
 
-    # Each episode is a whole trace s_0, a_0, r_0, ..., s_T sampled with the current policy.
-    for episode in run.episodes(sampler):
-        policy_loss, entropy = losses(policy, episode, args)
+    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
+    # then takes one update on it (the gradient of its own loss; the sum over runs keeps them apart).
+    for sampled in runs.episodes(policy):
         optimizer.zero_grad()
-        policy_loss.backward()
-        optimizer.step()
-        run.log(policy_loss=policy_loss.item(), entropy=entropy.mean().item())
+        for episodes in sampled.groups():  # episodes padded to the same length: one batched pass
+            policy_loss, entropy = losses(policy, episodes)
+            policy_loss.sum().backward()
+            sampled.log(episodes, policy_loss=policy_loss, entropy=episodes.mean(entropy))
+        optimizer.step(sampled.runs)
 
 
-def parser() -> common.ArgumentParser:
+def parser() -> cli.ArgumentParser:
     """The command line: the shared flags."""
-    return common.build_parser("reinforce", __doc__)
+    return cli.build_parser("reinforce", __doc__)
 
 
 if __name__ == "__main__":
-    common.main(train, parser())
+    cli.main(train, parser())

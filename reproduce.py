@@ -7,12 +7,15 @@ Figure 2 with their seeds, then the figures and the summary.
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
 rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
-executed by --workers processes behind one progress bar. CSVs are gzipped when their run completes.
+trained in batches (the seeds of each script together) by --workers processes behind one progress
+bar. CSVs are gzipped when their run completes.
 With the default --results-dir, the summary tables in README.md are regenerated too.
 
 The ablations are sweeps (sweep.py) of 5 settings x the same seeds: the n-step depth of AC and of
 A2C, and the entropy coefficient of A2C + entropy, drawn by plot_results.py --sweep.
 """
+
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import sys
 from pathlib import Path
@@ -20,11 +23,12 @@ from pathlib import Path
 import a2c
 import a2c_entropy
 import actor_critic
-import common
+import cli
 import dqn
 import plot_results
 import reinforce
 import sweep
+import workers
 
 EXPERIMENTS = [  # (script, its flags beyond the shared ones)
     (reinforce, []), (actor_critic, []), (a2c, []), (a2c_entropy, []),
@@ -60,28 +64,28 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
 
 
 def main() -> None:
-    parser = common.ArgumentParser(prog="reproduce.py", description=__doc__,
-                                   formatter_class=common.HelpFormatter)
-    parser.add_argument("--total-steps", type=common.positive_int, default=1_000_000,
+    parser = cli.ArgumentParser(prog="reproduce.py", description=__doc__,
+                                   formatter_class=cli.HelpFormatter)
+    parser.add_argument("--total-steps", type=cli.positive_int, default=1_000_000,
                         help="environment steps per run")
-    parser.add_argument("--runs", type=common.positive_int, default=5, help="seeded runs per algorithm")
-    parser.add_argument("--seed", type=common.nonnegative_int, default=42, help="seed of the first run")
+    parser.add_argument("--runs", type=cli.positive_int, default=5, help="seeded runs per algorithm")
+    parser.add_argument("--seed", type=cli.nonnegative_int, default=42, help="seed of the first run")
     parser.add_argument("--ablations", action="store_true",
                         help="then run and draw the ablation sweeps (75 more runs)")
-    common.add_run_flags(parser)
+    cli.add_run_flags(parser)
     args = parser.parse_args()
+    cli.check_numerics(parser)
     flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
              "--results-dir", str(args.results_dir), "--gzip"]
     jobs = []
     for script, extra in EXPERIMENTS:
         script_parser = script.parser()
         script_args = script_parser.parse_args(flags + extra)
-        jobs += [common.Job(script_parser.results_name(script_args), script.train, script_args, seed)
-                 for seed in range(args.seed, args.seed + args.runs)]
+        jobs += script_parser.jobs(script.train, script_args)
     root = Path(__file__).resolve().parent
     in_repo = args.results_dir.resolve() == root / "results"
     readme = ["--readme", str(root / "README.md")] if in_repo else []
-    status = common.launch(jobs, args, parser)
+    status = workers.launch(jobs, args, parser)
     if status == 0:
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     if status == 0 and args.ablations:

@@ -14,8 +14,9 @@ completed runs are skipped, interrupted ones resume when the same command runs a
 overwritten without --force. <results-dir>/sweeps/<name>/sweep.json records the grid for
 `plot_results.py --sweep`.
 
-With --ray, each run is a Ray task of one CPU. Its files come back to this machine and are written
-here as the task ends. --ray local starts Ray on this machine (--workers CPUs). --ray auto or
+The runs train in batches (settings whose networks have the same shapes, together), in --workers
+processes. With --ray, each batch is a Ray task of one CPU; its runs' files come back to this machine
+and are written here as the task ends. --ray local starts Ray on this machine (--workers CPUs). --ray auto or
 --ray ADDRESS joins a running cluster: run `ray start --head` on one machine and
 `ray start --address=HEAD_IP:6379` on the others, each with this project's requirements installed.
 Ray is optional: pip install -r requirements-ray.txt.
@@ -23,11 +24,12 @@ Ray is optional: pip install -r requirements-ray.txt.
 
 from __future__ import annotations
 
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
+
 import argparse
 import importlib
 import itertools
 import logging
-import os
 import socket
 import sys
 import tempfile
@@ -35,12 +37,15 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import common
+import cli
+import engine
+import workers
+from planning import RUN_FLAGS, Job, batches, plan
+from runfiles import write_json
 
 SCRIPTS = ("reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn")
-NOT_HYPERPARAMETERS = {"help", "results_dir", "workers", "force", "gzip", "quiet", "runs", "seed"}
+NOT_HYPERPARAMETERS = {"help", *RUN_FLAGS}
 ROOT = Path(__file__).resolve().parent
-FILES = (".csv", ".csv.gz", ".ckpt", ".json")  # a run's files; the JSON is written last
 RAY_MISSING = "--ray needs Ray, which is not installed: pip install -r requirements-ray.txt"
 
 
@@ -54,9 +59,9 @@ class Axis:
     flags: list[list[str]]
 
 
-def build_parser() -> common.ArgumentParser:
-    parser = common.ArgumentParser(prog="sweep.py", description=__doc__, allow_abbrev=False,
-                                   formatter_class=common.HelpFormatter)
+def build_parser() -> cli.ArgumentParser:
+    parser = cli.ArgumentParser(prog="sweep.py", description=__doc__, allow_abbrev=False,
+                                   formatter_class=cli.HelpFormatter)
     parser.add_argument("algorithm", choices=SCRIPTS, help="the algorithm script to sweep")
     parser.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
                         help="a hyperparameter flag of the script and its values (repeatable)")
@@ -66,12 +71,12 @@ def build_parser() -> common.ArgumentParser:
     parser.add_argument("--ray", default=None, metavar="local|auto|ADDRESS",
                         help="run on Ray: a local instance, the cluster this machine belongs to, "
                              "or the cluster at ADDRESS")
-    common.add_run_flags(parser)
+    cli.add_run_flags(parser)
     return parser
 
 
 def parse_axis(text: str, script: str, script_parser: argparse.ArgumentParser,
-               parser: common.ArgumentParser) -> Axis:
+               parser: cli.ArgumentParser) -> Axis:
     """``NAME=V1,V2,...`` as an axis of the grid, checked against the script's flags."""
     name, sep, listed = text.partition("=")
     if not sep or not name or not listed:
@@ -94,7 +99,7 @@ def parse_axis(text: str, script: str, script_parser: argparse.ArgumentParser,
 
 
 def build_jobs(args: argparse.Namespace, fixed: list[str],
-               parser: common.ArgumentParser) -> tuple[list[common.Job], Path, dict]:
+               parser: cli.ArgumentParser) -> tuple[list[Job], Path, dict]:
     """The runs of the sweep, its folder and its description (sweep.json)."""
     script = importlib.import_module(args.algorithm)
     script_parser = script.parser()
@@ -105,7 +110,7 @@ def build_jobs(args: argparse.Namespace, fixed: list[str],
         if any(flag.split("=")[0] in axis.options for flag in fixed):
             parser.error(f"argument --grid: {axis.dest} is swept, so it cannot also be given as a flag")
     base = script_parser.parse_args(fixed)
-    common.check_env_id(script_parser, base.env_id)
+    cli.check_env_id(script_parser, base.env_id)
     name = args.name or "-".join([script_parser.results_name(base), *(a.dest for a in axes)])
     if "/" in name or name in (".", ".."):
         parser.error(f"argument --name: {name!r} is not a folder name")
@@ -117,8 +122,7 @@ def build_jobs(args: argparse.Namespace, fixed: list[str],
         flags = [flag for a, i in zip(axes, choice, strict=True) for flag in a.flags[i]]
         setting_args = script_parser.parse_args([*fixed, *flags, *run_flags])
         settings.append(setting)
-        jobs += [common.Job(setting, script.train, setting_args, seed)
-                 for seed in range(base.seed, base.seed + base.runs)]
+        jobs += script_parser.jobs(script.train, setting_args, name=setting)
     description = {"algorithm": args.algorithm, "results_name": script_parser.results_name(base),
                    "env_id": base.env_id, "axes": {a.dest: a.values for a in axes},
                    "settings": settings, "flags": fixed, "runs": base.runs, "seed": base.seed}
@@ -163,34 +167,21 @@ class RemoteStop:
         return self.stop
 
 
-def read_files(job: common.Job) -> dict[str, bytes]:
-    return {suffix: job.path(suffix).read_bytes() for suffix in FILES if job.path(suffix).exists()}
-
-
-def write_files(job: common.Job, files: dict[str, bytes]) -> None:
-    """Put a run's files in place, each atomically, the JSON (its status) last."""
-    job.folder.mkdir(parents=True, exist_ok=True)
-    for suffix in FILES:
-        if suffix in files:
-            tmp = job.path(suffix + ".tmp")
-            tmp.write_bytes(files[suffix])
-            os.replace(tmp, job.path(suffix))
-        else:
-            job.path(suffix).unlink(missing_ok=True)
-
-
-def run_remote(job: common.Job, files: dict[str, bytes], coordinator) -> tuple[str, str | None, dict]:
-    """A Ray task: one run in a temporary folder of its node; returns its status and its files."""
+def run_remote(jobs: list[Job], files: list[dict[str, bytes]], coordinator
+               ) -> list[tuple[str, str | None, dict[str, bytes]]]:
+    """A Ray task: one batch of runs in a temporary folder of its node; returns how each ended and
+    its files."""
     stop = RemoteStop(coordinator)
     if stop():
-        return "not started", None, {}
+        return [("not started", None, {})] * len(jobs)
     with tempfile.TemporaryDirectory() as tmp:
-        here = common.Job(job.algorithm, job.train,
-                          argparse.Namespace(**{**vars(job.args), "results_dir": Path(tmp)}), job.seed)
-        write_files(here, files)  # an interrupted run's files, to resume from
-        status, error = common.execute(here, stop, lambda steps, returns: coordinator.report.remote(
-            steps, returns))
-        return status, error, read_files(here)
+        here = [Job(j.algorithm, j.train, argparse.Namespace(**{**vars(j.args), "results_dir": Path(tmp)}),
+                    j.seed, j.script, j.batch_flags) for j in jobs]
+        for job, shipped in zip(here, files, strict=True):
+            job.files.write_all(shipped)  # an interrupted run's files, to resume from
+        ended = engine.execute(here, stop, lambda steps, returns: coordinator.report.remote(steps, returns))
+        return [(status, error, job.files.read_all())
+                for (status, error), job in zip(ended, here, strict=True)]
 
 
 def check_reachable(address: str) -> None:
@@ -205,51 +196,56 @@ def check_reachable(address: str) -> None:
                          "(ray start --head)?") from None
 
 
-def ray_runner(address: str, workers: int, quiet: bool) -> common.JobRunner:
-    """Runs jobs as Ray tasks of one CPU each and writes their files here as each ends."""
+def ray_runner(address: str, cpus: int, quiet: bool) -> workers.JobRunner:
+    """Runs batches of jobs as Ray tasks of one CPU each and writes their files here as each ends."""
 
-    def run(jobs: list[common.Job], stop: common.StopFlag) -> list[common.Outcome]:
+    def run(jobs: list[Job], stop: workers.StopFlag) -> list[workers.Outcome]:
         import ray
 
         options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
-                   "runtime_env": {"working_dir": str(ROOT),
+                   "runtime_env": {"working_dir": str(ROOT), "env_vars": dict(numerics.ENVIRONMENT),
                                    "excludes": ["results", "reproduced", ".git", ".venv", "*.ckpt"]}}
         check_reachable(address)
         try:
             if address == "local":
-                ray.init(num_cpus=workers, **options)
+                ray.init(num_cpus=cpus, **options)
             else:
                 ray.init(address=address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise SweepError(f"cannot connect to Ray at {address}: {exc} (a cluster with token "
                              "authentication also needs RAY_AUTH_MODE=token and its token; see "
                              "README)") from None
-        stop.install()  # after ray.init, so that SIGINT and SIGTERM stop the runs at an episode's end
-        progress = common.Progress(jobs, quiet)
+        stop.install()  # again after ray.init, so that SIGINT and SIGTERM stop the runs at an episode's end
+        progress = workers.Progress(jobs, quiet)
         try:
             coordinator = ray.remote(num_cpus=0)(Coordinator).remote()
-            stop.on_signal = lambda signum: coordinator.request_stop.remote()
             task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
-            pending = {task.remote(job, read_files(job), coordinator): i for i, job in enumerate(jobs)}
-            outcomes: dict[int, common.Outcome] = {}
+            tasks = batches(jobs, int(ray.cluster_resources().get("CPU", 1)))
+            pending = {task.remote([jobs[i] for i in indices], [jobs[i].files.read_all() for i in indices],
+                                   coordinator): indices for indices in tasks}
+            outcomes: dict[int, workers.Outcome] = {}
+            forwarded = False
             while pending:
+                if stop() and not forwarded:
+                    coordinator.request_stop.remote()
+                    forwarded = True
                 done, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.5)
                 for steps, returns in ray.get(coordinator.drain.remote()):
                     progress.advance(steps, returns)
                 for ref in done:
-                    index = pending.pop(ref)
-                    job = jobs[index]
+                    indices = pending.pop(ref)
                     try:
-                        status, error, files = ray.get(ref)
+                        ended = ray.get(ref)
                     except ray.exceptions.RayError as exc:
                         first_line = str(exc).splitlines()[0]
-                        status, error, files = "failed", f"the Ray task failed: {first_line}", {}
-                    if status == "not started":
-                        continue
-                    if files:
-                        write_files(job, files)
-                    outcomes[index] = common.Outcome(job, status, error)
-                    progress.run_finished()
+                        ended = [("failed", f"the Ray task failed: {first_line}", {})] * len(indices)
+                    for i, (status, error, files) in zip(indices, ended, strict=True):
+                        if status == "not started":
+                            continue
+                        if files:
+                            jobs[i].files.write_all(files)
+                        outcomes[i] = workers.Outcome(jobs[i], status, error)
+                        progress.run_finished()
             return [outcomes[i] for i in sorted(outcomes)]
         finally:
             progress.close()
@@ -271,18 +267,19 @@ def main(argv: list[str] | None = None) -> int:
             import ray  # noqa: F401
         except ImportError:
             parser.error(RAY_MISSING)
+    cli.check_numerics(parser)
     jobs, sweep_dir, description = build_jobs(args, fixed, parser)
-    _, _, error = common.plan(jobs, args.force)  # before sweep.json: a refused sweep writes nothing
+    _, _, error = plan(jobs, args.force)  # before sweep.json: a refused sweep writes nothing
     if error:
         parser.error(error)
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    common.write_json(sweep_dir / "sweep.json", description)
+    write_json(sweep_dir / "sweep.json", description)
     runner = None if args.ray is None else ray_runner(args.ray, args.workers, args.quiet)
     try:
-        return common.launch(jobs, args, parser, runner)
+        return workers.launch(jobs, args, parser, runner)
     except SweepError as exc:
         print(f"sweep.py: error: {exc}", file=sys.stderr)
-        return common.EXIT_FAILED
+        return cli.EXIT_FAILED
 
 
 if __name__ == "__main__":

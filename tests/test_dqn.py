@@ -6,19 +6,20 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from helpers import read_json, read_rows, run_script
+from helpers import read_json, read_rows, run_in_process
 
 import common
 import dqn
+import engine
 
 
 def test_td_targets_bootstrap_unless_terminal():
-    rewards = torch.tensor([1.0, 1.0, 0.5])
-    next_q = torch.tensor([[1.0, 3.0], [2.0, 5.0], [-1.0, -2.0]])
-    terminated = torch.tensor([0.0, 1.0, 0.0])
+    rewards = torch.tensor([[1.0, 1.0, 0.5]])
+    next_q = torch.tensor([[[1.0, 3.0], [2.0, 5.0], [-1.0, -2.0]]])
+    terminated = torch.tensor([[0.0, 1.0, 0.0]])
     # by hand, gamma = 0.9: 1 + 0.9 * 3 = 3.7; terminal: 1; 0.5 + 0.9 * max(-1, -2) = -0.4
-    expected = torch.tensor([3.7, 1.0, -0.4])
-    torch.testing.assert_close(dqn.td_targets(rewards, next_q, terminated, 0.9), expected)
+    expected = torch.tensor([[3.7, 1.0, -0.4]])
+    torch.testing.assert_close(dqn.td_targets(rewards, next_q, terminated, torch.tensor([[0.9]])), expected)
 
 
 def short_cartpole(max_steps: int) -> str:
@@ -30,66 +31,84 @@ def short_cartpole(max_steps: int) -> str:
     return env_id
 
 
+def dqn_jobs(tmp_path, *flags):
+    parser = dqn.parser()
+    args = parser.parse_args([*flags, "--results-dir", str(tmp_path)])
+    return parser.jobs(dqn.train, args)
+
+
 @pytest.mark.parametrize("max_steps", [500, 9])
 def test_the_loop_stores_termination_not_truncation(tmp_path, monkeypatch, max_steps):
     """Episodes that hit the time limit must be stored as not terminal (they bootstrap)."""
     stored, ends = [], []
-    original_add, original_step = dqn.ReplayBuffer.add, common.Run.step
+    original_add, original_step = dqn.ReplayBuffer.add, engine.Runs.step
 
-    def add(self, obs, action, reward, next_obs, terminated):
-        stored.append(terminated)
-        original_add(self, obs, action, reward, next_obs, terminated)
+    def add(self, runs, obs, actions, rewards, next_obs, terminated):
+        stored.extend(terminated[runs].tolist())
+        original_add(self, runs, obs, actions, rewards, next_obs, terminated)
 
-    def step(self, action):
-        result = original_step(self, action)
-        ends.append(result[2:])  # (terminated, truncated)
+    def step(self, actions):
+        result = original_step(self, actions)
+        ends.extend(zip(result[2][self.stepped].tolist(), result[3][self.stepped].tolist(), strict=True))
         return result
 
     monkeypatch.setattr(dqn.ReplayBuffer, "add", add)
-    monkeypatch.setattr(common.Run, "step", step)
-    args = dqn.parser().parse_args(["--env-id", short_cartpole(max_steps), "--total-steps", "600",
-                                    "--learning-starts", "100", "--results-dir", str(tmp_path)])
-    job = common.Job(dqn.variant(args), dqn.train, args, 0)
-    assert common.execute(job, lambda: False, lambda steps, returns: None) == ("completed", None)
+    monkeypatch.setattr(engine.Runs, "step", step)
+    jobs = dqn_jobs(tmp_path, "--env-id", short_cartpole(max_steps), "--total-steps", "600",
+                    "--learning-starts", "100", "--runs", "2")
+    assert engine.execute(jobs, lambda: False, lambda steps, returns: None) == [("completed", None)] * 2
     assert stored == [terminated for terminated, _ in ends]
     truncations = sum(truncated for _, truncated in ends)
     terminations = sum(terminated for terminated, _ in ends)
     if max_steps == 9:  # a random start rarely falls within 9 steps: most episodes are cut short
-        assert truncations > 20
+        assert truncations > 40
     else:
-        assert truncations == 0 and terminations > 20
+        assert truncations == 0 and terminations > 40
 
 
 def filled_buffer(capacity: int, n: int) -> dqn.ReplayBuffer:
-    """Transition i has obs (i, i), action i % 2, reward i, next_obs (i + 1, i + 1), terminal every 3rd."""
-    buffer = dqn.ReplayBuffer(capacity, obs_dim=2)
+    """One run's ring; transition i has obs (i, i), action i % 2, reward i, next_obs (i + 1, i + 1),
+    terminal every 3rd."""
+    buffer = dqn.ReplayBuffer(np.array([capacity]), obs_dim=2)
     for i in range(n):
-        buffer.add(np.full(2, i, np.float32), i % 2, float(i), np.full(2, i + 1, np.float32), i % 3 == 2)
+        buffer.add(np.array([0]), np.full((1, 2), i, np.float32), np.array([i % 2]), np.array([float(i)]),
+                   np.full((1, 2), i + 1, np.float32), np.array([i % 3 == 2]))
     return buffer
 
 
 def test_replay_buffer_keeps_the_last_capacity_transitions():
     buffer = filled_buffer(capacity=3, n=5)  # 0 1 2 3 4: 0 and 1 overwritten by 3 and 4
-    assert buffer.size == 3
-    assert sorted(buffer.rewards.tolist()) == [2.0, 3.0, 4.0]
-    obs, actions, rewards, next_obs, terminated = buffer.newest(3)
-    assert rewards.tolist() == [2.0, 3.0, 4.0]  # oldest first, across the wrap-around
-    assert obs[:, 0].tolist() == [2.0, 3.0, 4.0] and next_obs[:, 0].tolist() == [3.0, 4.0, 5.0]
-    assert actions.tolist() == [0, 1, 0] and terminated.tolist() == [1.0, 0.0, 0.0]
-    assert buffer.newest(2)[2].tolist() == [3.0, 4.0]
+    assert buffer.size.tolist() == [3]
+    assert sorted(buffer.rewards[0].tolist()) == [2.0, 3.0, 4.0]
+    obs, actions, rewards, next_obs, terminated = buffer.newest(np.array([0]), 3)
+    assert rewards.tolist() == [[2.0, 3.0, 4.0]]  # oldest first, across the wrap-around
+    assert obs[0, :, 0].tolist() == [2.0, 3.0, 4.0] and next_obs[0, :, 0].tolist() == [3.0, 4.0, 5.0]
+    assert actions.tolist() == [[0, 1, 0]] and terminated.tolist() == [[1.0, 0.0, 0.0]]
+    assert buffer.newest(np.array([0]), 2)[2].tolist() == [[3.0, 4.0]]
     assert obs.dtype == torch.float32 and actions.dtype == torch.int64
+
+
+def test_each_runs_ring_is_its_own():
+    buffer = dqn.ReplayBuffer(np.array([2, 4]), obs_dim=1)
+    for i in range(5):  # run 0 stores i, run 1 stores 10 + i, run 1 only on even steps
+        runs = np.array([0, 1]) if i % 2 == 0 else np.array([0])
+        buffer.add(runs, np.array([[i], [10 + i]], np.float32), np.zeros(2, np.int64),
+                   np.array([i, 10 + i], np.float32), np.zeros((2, 1), np.float32), np.zeros(2, bool))
+    assert buffer.size.tolist() == [2, 3]
+    rewards = buffer.newest(np.array([0, 1]), 2)[2]
+    assert rewards.tolist() == [[3.0, 4.0], [12.0, 14.0]]
 
 
 def test_replay_buffer_samples_only_what_is_stored():
     buffer = filled_buffer(capacity=10, n=2)
-    rewards = buffer.sample(1000, np.random.default_rng(0))[2]
-    assert set(rewards.tolist()) == {0.0, 1.0}
+    rewards = buffer.sample(np.array([0]), 1000, [np.random.default_rng(0)])[2]
+    assert set(rewards.flatten().tolist()) == {0.0, 1.0}
 
 
 def test_replay_buffer_samples_uniformly():
     buffer = filled_buffer(capacity=4, n=6)  # holds rewards 2, 3, 4, 5
     draws = 40_000
-    rewards = buffer.sample(draws, np.random.default_rng(1))[2].numpy()
+    rewards = buffer.sample(np.array([0]), draws, [np.random.default_rng(1)])[2].numpy()
     counts = np.array([(rewards == r).sum() for r in (2.0, 3.0, 4.0, 5.0)])
     assert counts.sum() == draws
     # chi-square with 3 degrees of freedom: 16.3 is its 99.9% quantile
@@ -97,44 +116,84 @@ def test_replay_buffer_samples_uniformly():
     assert chi2 < 16.3, counts
 
 
-def test_replay_buffer_sampling_follows_the_seed_and_the_state_round_trips():
+def test_replay_buffer_sampling_follows_the_seed_and_a_runs_state_round_trips():
     buffer = filled_buffer(capacity=8, n=11)
-    first = buffer.sample(64, np.random.default_rng(7))
-    again = buffer.sample(64, np.random.default_rng(7))
-    other = buffer.sample(64, np.random.default_rng(8))
+    first = buffer.sample(np.array([0]), 64, [np.random.default_rng(7)])
+    again = buffer.sample(np.array([0]), 64, [np.random.default_rng(7)])
+    other = buffer.sample(np.array([0]), 64, [np.random.default_rng(8)])
     assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
     assert not torch.equal(first[2], other[2])
-    copy = dqn.ReplayBuffer(8, obs_dim=2)
-    copy.load_state_dict(buffer.state_dict())
-    assert (copy.size, copy.next) == (buffer.size, buffer.next)
-    assert all(torch.equal(a, b) for a, b in zip(copy.newest(8), buffer.newest(8), strict=True))
+    copy = dqn.ReplayBuffer(np.array([8, 8]), obs_dim=2)
+    copy.load_run_state(1, buffer.run_state(0))
+    assert (copy.size[1], copy.next[1]) == (buffer.size[0], buffer.next[0])
+    assert all(torch.equal(a[0], b[0]) for a, b in
+               zip(copy.newest(np.array([1]), 8), buffer.newest(np.array([0]), 8), strict=True))
 
 
 def test_epsilon_decays_linearly_then_stays():
-    args = argparse.Namespace(start_e=1.0, end_e=0.1, exploration_fraction=0.5, total_steps=1000)
-    assert [dqn.epsilon(s, args) for s in (0, 250, 500, 900)] == pytest.approx([1.0, 0.55, 0.1, 0.1])
+    args = argparse.Namespace(start_e=np.array([1.0, 1.0]), end_e=np.array([0.1, 0.0]),
+                              exploration_fraction=np.array([0.5, 0.25]), total_steps=np.array([1000, 1000]))
+    got = np.array([dqn.epsilon(np.array([s, s]), args) for s in (0, 250, 500, 900)])
+    np.testing.assert_allclose(got, [[1.0, 1.0], [0.55, 0.0], [0.1, 0.0], [0.1, 0.0]])
 
 
 @pytest.mark.parametrize("with_target_network", [True, False])
 def test_the_td_target_carries_no_gradient(with_target_network):
-    torch.manual_seed(0)
-    q = common.mlp([4, 16, 2])
-    target = common.mlp([4, 16, 2]) if with_target_network else q
-    buffer = dqn.ReplayBuffer(32, obs_dim=4)
+    """The loss's gradient equals that of a hand-built loss whose target is a constant, and the
+    target network gets no gradient (its own copy, or Q_theta's without a target network)."""
+    q = common.policy_network(4, 2, 16, [torch.Generator().manual_seed(0)])
+    target = common.policy_network(4, 2, 16, [torch.Generator().manual_seed(1)]) if with_target_network \
+        else q.copy()
     rng = np.random.default_rng(0)
-    for i in range(32):
-        buffer.add(rng.normal(size=4), i % 2, 1.0, rng.normal(size=4), i % 5 == 0)
-    batch = buffer.newest(32)
-    obs, actions, rewards, next_obs, terminated = batch
-    dqn.q_loss(q, target, batch, 0.99).backward()
+    obs, next_obs = (torch.from_numpy(rng.normal(size=(1, 32, 4)).astype(np.float32)) for _ in range(2))
+    actions, rewards = torch.from_numpy(rng.integers(0, 2, size=(1, 32))), torch.ones(1, 32)
+    terminated = torch.from_numpy((np.arange(32) % 5 == 0).astype(np.float32))[None]
+    batch = (obs, actions, rewards, next_obs, terminated)
+    dqn.q_loss(q, target, batch, None, torch.tensor([[0.99]])).sum().backward()
     grads = [p.grad.clone() for p in q.parameters()]
-    # The same loss with the target computed apart, as plain numbers
+    assert all(p.grad is None for p in target.parameters())
     q.zero_grad()
-    y = (rewards + 0.99 * (1 - terminated) * target(next_obs).max(dim=1).values).detach()
-    q_taken = q(obs)[torch.arange(32), actions]
-    ((q_taken - y) ** 2).mean().backward()
+    y = (rewards + 0.99 * (1 - terminated) * target(next_obs).max(dim=-1).values).detach()
+    q_taken = q(obs)[0, torch.arange(32), actions[0]]
+    ((q_taken - y[0]) ** 2).mean().backward()
     for got, want in zip(grads, (p.grad for p in q.parameters()), strict=True):
         torch.testing.assert_close(got, want)
+
+
+@pytest.mark.parametrize("target_network", [True, False])
+def test_the_target_networks_are_refreshed_on_schedule(tmp_path, monkeypatch, target_network):
+    """With a target network: every --target-update steps once learning has started; without one,
+    after every update (so that the target is Q_theta itself)."""
+    refreshed, learned = [], []
+    original_copy, original_step = common.StackedMLP.copy_runs, common.Adam.step
+
+    def copy_runs(self, source, runs):
+        refreshed.append((int(owner.env_steps[0]), runs.tolist()))
+        original_copy(self, source, runs)
+
+    def adam_step(self, runs):
+        learned.append(int(owner.env_steps[0]))
+        original_step(self, runs)
+
+    original_init = engine.Runs.__init__
+
+    def init(self, *args, **kwargs):
+        nonlocal owner
+        original_init(self, *args, **kwargs)
+        owner = self
+
+    owner = None
+    monkeypatch.setattr(common.StackedMLP, "copy_runs", copy_runs)
+    monkeypatch.setattr(common.Adam, "step", adam_step)
+    monkeypatch.setattr(engine.Runs, "__init__", init)
+    flag = "--target-network" if target_network else "--no-target-network"
+    jobs = dqn_jobs(tmp_path, flag, "--total-steps", "1200", "--learning-starts", "200", "--train-freq", "4",
+                    "--target-update", "100", "--runs", "1")
+    assert engine.execute(jobs, lambda: False, lambda steps, returns: None) == [("completed", None)]
+    total = int(owner.env_steps[0])
+    assert learned == list(range(204, total + 1, 4))
+    expected = list(range(300, total + 1, 100)) if target_network else learned
+    assert refreshed == [(s, [0]) for s in expected]
 
 
 VARIANTS = {
@@ -147,9 +206,9 @@ VARIANTS = {
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_smoke_run_of_each_variant(tmp_path, variant):
-    result = run_script("dqn.py", "--total-steps", "2000", "--learning-starts", "500", "--runs", "1",
-                        "--results-dir", str(tmp_path), "--quiet", *VARIANTS[variant])
-    assert result.returncode == 0, result.stderr
+    status = run_in_process(dqn, "--total-steps", "2000", "--learning-starts", "500", "--runs", "1",
+                            "--results-dir", str(tmp_path), "--quiet", *VARIANTS[variant])
+    assert status == 0
     folder = tmp_path / "CartPole-v1" / variant
     rows = read_rows(folder / "seed_42.csv")
     assert list(rows[0]) == ["episode", "env_steps", "return", "length", "q_loss", "epsilon", "wall_seconds"]
@@ -164,16 +223,16 @@ def test_smoke_run_of_each_variant(tmp_path, variant):
     epsilons = [float(r["epsilon"]) for r in rows]
     assert epsilons == sorted(epsilons, reverse=True) and epsilons[-1] == pytest.approx(0.05)
     info = read_json(folder / "seed_42.json")
-    assert info["status"] == "completed" and info["algorithm"] == variant
+    assert info["status"] == "completed" and info["algorithm"] == variant and info["script"] == "dqn.py"
     assert info["config"]["replay"] == ("replay" in variant)
     assert info["config"]["target_network"] == variant.endswith("target")
 
 
 def test_dqn_with_replay_and_target_network_learns_clearly_above_random(tmp_path):
     """A random policy lasts about 22 steps on CartPole; this short run reaches far more."""
-    result = run_script("dqn.py", "--total-steps", "30000", "--learning-starts", "1000",
-                        "--train-freq", "4", "--exploration-fraction", "0.3", "--lr", "1e-3",
-                        "--runs", "1", "--results-dir", str(tmp_path), "--quiet")
-    assert result.returncode == 0, result.stderr
+    status = run_in_process(dqn, "--total-steps", "30000", "--learning-starts", "1000", "--train-freq", "4",
+                            "--exploration-fraction", "0.3", "--lr", "1e-3", "--runs", "1",
+                            "--results-dir", str(tmp_path), "--quiet")
+    assert status == 0
     returns = [float(r["return"]) for r in read_rows(tmp_path / "CartPole-v1/dqn_replay_target/seed_42.csv")]
     assert np.mean(returns[-20:]) > 100

@@ -1,4 +1,4 @@
-"""Bad input, never overwriting, interruptions, crashes and numerical faults."""
+"""Bad input, never overwriting, interruptions, crashes and numerical faults, for batches of runs."""
 
 import argparse
 import json
@@ -10,128 +10,157 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import ROOT, read_json, read_rows, run_script, without_wall_time
+import torch
+from helpers import ROOT, read_json, read_rows, run_in_process, run_script, without_wall_time
 
+import a2c
+import a2c_entropy
+import actor_critic
+import cli
 import common
+import dqn
+import engine
+import reinforce
+import sweep
+from runfiles import write_json
 
 BAD_FLAGS = [
-    ("a2c.py", ["--total-steps", "0"], "--total-steps"),
-    ("a2c.py", ["--runs", "0"], "--runs"),
-    ("a2c.py", ["--hidden-size", "0"], "--hidden-size"),
-    ("a2c.py", ["--n-step", "0"], "--n-step"),
-    ("a2c.py", ["--workers", "0"], "--workers"),
-    ("a2c.py", ["--lr", "0"], "--lr"),
-    ("a2c.py", ["--lr", "abc"], "--lr"),
-    ("reinforce.py", ["--gamma", "0"], "--gamma"),
-    ("reinforce.py", ["--gamma", "1.5"], "--gamma"),
-    ("reinforce.py", ["--seed", "-1"], "--seed"),
-    ("a2c_entropy.py", ["--entropy-coef", "-0.1"], "--entropy-coef"),
-    ("actor_critic.py", ["--env-id", "NoSuchEnv-v0"], "--env-id"),
-    ("actor_critic.py", ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
-    ("reinforce.py", ["--n-step", "3"], "--n-step"),  # REINFORCE has no critic
-    ("dqn.py", ["--exploration-fraction", "0"], "--exploration-fraction"),
-    ("dqn.py", ["--end-e", "1.5"], "--end-e"),
-    ("dqn.py", ["--train-freq", "0"], "--train-freq"),
-    ("dqn.py", ["--learning-starts", "-5"], "--learning-starts"),
+    (a2c, ["--total-steps", "0"], "--total-steps"),
+    (a2c, ["--runs", "0"], "--runs"),
+    (a2c, ["--hidden-size", "0"], "--hidden-size"),
+    (a2c, ["--n-step", "0"], "--n-step"),
+    (a2c, ["--workers", "0"], "--workers"),
+    (a2c, ["--lr", "0"], "--lr"),
+    (a2c, ["--lr", "abc"], "--lr"),
+    (reinforce, ["--gamma", "0"], "--gamma"),
+    (reinforce, ["--gamma", "1.5"], "--gamma"),
+    (reinforce, ["--seed", "-1"], "--seed"),
+    (a2c_entropy, ["--entropy-coef", "-0.1"], "--entropy-coef"),
+    (actor_critic, ["--env-id", "NoSuchEnv-v0"], "--env-id"),
+    (actor_critic, ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
+    (reinforce, ["--n-step", "3"], "--n-step"),  # REINFORCE has no critic
+    (dqn, ["--exploration-fraction", "0"], "--exploration-fraction"),
+    (dqn, ["--end-e", "1.5"], "--end-e"),
+    (dqn, ["--train-freq", "0"], "--train-freq"),
+    (dqn, ["--learning-starts", "-5"], "--learning-starts"),
 ]
 
 
 @pytest.mark.parametrize("script, flags, named", BAD_FLAGS)
-def test_bad_flag_one_line_exit_2_nothing_written(tmp_path, script, flags, named):
+def test_bad_flag_one_line_exit_2_nothing_written(tmp_path, capsys, script, flags, named):
     results = tmp_path / "results"
-    result = run_script(script, *flags, "--results-dir", str(results))
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and named in lines[0], result.stderr
-    assert "Traceback" not in result.stderr
+    assert run_in_process(script, *flags, "--results-dir", str(results)) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0], lines
     assert not results.exists()
 
 
-def small_run(results: Path, *extra: str, script: str = "a2c.py", steps: str = "2000"):
-    return run_script(script, "--total-steps", steps, "--runs", "1", "--results-dir", str(results),
-                      "--quiet", *extra)
+def test_a_bad_flag_through_the_command_line_is_one_line_and_no_traceback(tmp_path):
+    result = run_script("a2c.py", "--lr", "abc", "--results-dir", str(tmp_path / "results"))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "--lr" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def small_run(results: Path, *extra: str, script=a2c, steps: str = "2000") -> int:
+    return run_in_process(script, "--total-steps", steps, "--runs", "1", "--results-dir", str(results),
+                          "--quiet", *extra)
 
 
 def snapshot(folder: Path) -> dict:
     return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(folder.iterdir())}
 
 
-def test_completed_runs_are_skipped_and_untouched(tmp_path):
-    assert small_run(tmp_path).returncode == 0
+def test_completed_runs_are_skipped_and_untouched(tmp_path, capsys):
+    assert small_run(tmp_path) == 0
     folder = tmp_path / "CartPole-v1" / "a2c"
     before = snapshot(folder)
-    again = small_run(tmp_path)
-    assert again.returncode == 0
-    assert "already completed" in again.stderr and "--force" in again.stderr
+    capsys.readouterr()
+    assert small_run(tmp_path) == 0
+    err = capsys.readouterr().err
+    assert "already completed" in err and "--force" in err
     assert snapshot(folder) == before
 
 
-def test_existing_failed_run_is_refused_until_force(tmp_path):
-    assert small_run(tmp_path, "--lr", "1e30").returncode == 1  # diverges: a failed run
+def test_existing_failed_run_is_refused_until_force(tmp_path, capsys):
+    assert small_run(tmp_path, "--lr", "1e30") == 1  # diverges: a failed run
     folder = tmp_path / "CartPole-v1" / "a2c"
     before = snapshot(folder)
-    refused = small_run(tmp_path, "--lr", "1e30")
-    assert refused.returncode == 2 and "--force" in refused.stderr and "failed" in refused.stderr
-    assert len(refused.stderr.strip().splitlines()) == 1
+    capsys.readouterr()
+    assert small_run(tmp_path, "--lr", "1e30") == 2
+    err = capsys.readouterr().err
+    assert "--force" in err and "failed" in err and len(err.strip().splitlines()) == 1
     assert snapshot(folder) == before
-    forced = small_run(tmp_path, "--force")
-    assert forced.returncode == 0
+    assert small_run(tmp_path, "--force") == 0
     assert read_json(folder / "seed_42.json")["status"] == "completed"
 
 
-def test_other_configuration_in_the_same_place_is_refused(tmp_path):
-    assert small_run(tmp_path).returncode == 0
+def test_other_configuration_in_the_same_place_is_refused(tmp_path, capsys):
+    assert small_run(tmp_path) == 0
     folder = tmp_path / "CartPole-v1" / "a2c"
     before = snapshot(folder)
-    refused = small_run(tmp_path, "--lr", "0.001")
-    assert refused.returncode == 2 and "lr" in refused.stderr and "--force" in refused.stderr
+    capsys.readouterr()
+    assert small_run(tmp_path, "--lr", "0.001") == 2
+    err = capsys.readouterr().err
+    assert "lr" in err and "--force" in err
     assert snapshot(folder) == before
 
 
 def test_nan_stops_the_run_with_the_step_and_quantity(tmp_path):
-    result = small_run(tmp_path, "--lr", "1e30", script="reinforce.py")
-    assert result.returncode == 1
+    assert small_run(tmp_path, "--lr", "1e30", script=reinforce) == 1
     folder = tmp_path / "CartPole-v1" / "reinforce"
     info = read_json(folder / "seed_42.json")
     assert info["status"] == "failed"
     assert "nan" in info["error"] and "env step" in info["error"]
     rows = read_rows(folder / "seed_42.csv")
     assert len(rows) >= 1 and info["episodes"] == len(rows) + 1  # the failing episode is not logged
-    assert "failed" in result.stderr
 
 
-def crashing_train(args, run):
-    for _ in run.episodes(common.FastPolicy(common.policy_network(run.obs_dim, run.n_actions, 8))):
-        if run.episode == 3:
+def test_a_nan_in_one_run_fails_it_alone_and_the_others_go_on(tmp_path):
+    """Two settings of a sweep train in one batch; the diverging one fails, the other completes with
+    the rows it has alone."""
+    flags = ["a2c", "--grid", "lr=5e-4,1e30", "--runs", "1", "--total-steps", "3000", "--workers", "1",
+             "--quiet", "--results-dir", str(tmp_path / "sweep")]
+    assert sweep.main(flags) == 1
+    root = tmp_path / "sweep" / "sweeps" / "a2c-lr" / "CartPole-v1"
+    assert read_json(root / "lr=1e30" / "seed_42.json")["status"] == "failed"
+    assert read_json(root / "lr=5e-4" / "seed_42.json")["status"] == "completed"
+    assert small_run(tmp_path / "alone", steps="3000") == 0
+    alone = read_rows(tmp_path / "alone" / "CartPole-v1" / "a2c" / "seed_42.csv")
+    assert without_wall_time(read_rows(root / "lr=5e-4" / "seed_42.csv")) == without_wall_time(alone)
+
+
+def crashing_train(runs: engine.Runs) -> None:
+    policy = common.policy_network(runs.obs_dim, runs.n_actions, 8, runs.init_generators())
+    for sampled in runs.episodes(policy):
+        if runs.episode[0] == 3:
             raise RuntimeError("boom")
-        run.log(loss=0.0)
+        for episodes in sampled.groups():
+            sampled.log(episodes, loss=torch.zeros(len(episodes.members)))
 
 
-def make_job(tmp_path, train, steps=1000):
-    args = common.build_parser("test", "").parse_args(
-        ["--total-steps", str(steps), "--results-dir", str(tmp_path), "--hidden-size", "8"])
-    return common.Job("crashing", train, args, 0)
-
-
-def test_a_crash_leaves_failed_with_the_error_and_the_csv(tmp_path):
-    job = make_job(tmp_path, crashing_train)
-    status, error = common.execute(job, lambda: False, lambda steps, returns: None)
-    assert status == "failed" and error == "RuntimeError: boom"
-    info = read_json(job.path(".json"))
-    assert info["status"] == "failed" and info["error"] == "RuntimeError: boom"
-    assert len(read_rows(job.path(".csv"))) == 2
+def test_a_crash_leaves_every_run_of_the_batch_failed_with_the_error_and_the_csv(tmp_path):
+    parser = cli.build_parser("test", "")
+    args = parser.parse_args(["--total-steps", "1000", "--results-dir", str(tmp_path), "--runs", "2"])
+    jobs = parser.jobs(crashing_train, args, name="crashing")
+    ended = engine.execute(jobs, lambda: False, lambda steps, returns: None)
+    assert ended == [("failed", "RuntimeError: boom")] * 2
+    for job in jobs:
+        info = read_json(job.files.json)
+        assert info["status"] == "failed" and info["error"] == "RuntimeError: boom"
+        assert len(read_rows(job.files.csv)) == 2
 
 
 def test_json_is_written_atomically(tmp_path, monkeypatch):
     path = tmp_path / "seed_0.json"
-    common.write_json(path, {"status": "running"})
+    write_json(path, {"status": "running"})
 
     def failing_replace(src, dst):
         raise OSError("disk full")
 
     monkeypatch.setattr(os, "replace", failing_replace)
     with pytest.raises(OSError):
-        common.write_json(path, {"status": "completed", "big": list(range(1000))})
+        write_json(path, {"status": "completed", "big": list(range(1000))})
     assert json.loads(path.read_text()) == {"status": "running"}
 
 
@@ -156,49 +185,57 @@ def stop_and_time(proc: subprocess.Popen, sig: int) -> tuple[int, float]:
     return proc.returncode, time.monotonic() - sent
 
 
-RESUMABLE = {  # script: (results folder, flags); DQN's replay buffer and target network are restored too
-    "a2c.py": ("a2c", ["--total-steps", "40000"]),
-    "dqn.py": ("dqn_replay_target", ["--total-steps", "20000", "--learning-starts", "1000",
+RESUMABLE = {  # script: (results folder, flags); DQN's replay buffers and target networks are restored too
+    "a2c.py": ("a2c", ["--total-steps", "25000"]),
+    "dqn.py": ("dqn_replay_target", ["--total-steps", "12000", "--learning-starts", "1000",
                                      "--train-freq", "4", "--target-update", "100"]),
 }
 
 
 @pytest.mark.parametrize("script", RESUMABLE)
 def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script):
+    """A batch of two runs interrupted together; the same command resumes both, and their rows are
+    those of runs never interrupted."""
     name, steps = RESUMABLE[script]
-    flags = [*steps, "--runs", "1", "--seed", "3"]
+    flags = [*steps, "--runs", "2", "--seed", "3", "--workers", "1"]
     total = int(steps[1])
     folder = tmp_path / "a" / "CartPole-v1" / name
+    csvs = [folder / "seed_3.csv", folder / "seed_4.csv"]
     proc = start(script, tmp_path / "a", *flags)
-    wait_for_rows([folder / "seed_3.csv"], 200)
+    wait_for_rows(csvs, 100)
     rc, seconds = stop_and_time(proc, signal.SIGINT)
     assert rc == 130 and seconds < 2.0, (rc, seconds, proc.stderr.read())
-    info = read_json(folder / "seed_3.json")
-    assert info["status"] == "interrupted"
-    text = (folder / "seed_3.csv").read_text()
-    assert text.endswith("\n")  # whole lines only
-    rows = read_rows(folder / "seed_3.csv")
-    assert len(rows) == info["episodes"] >= 200 and int(rows[-1]["env_steps"]) == info["env_steps"] < total
-    # the same command again continues from the last finished episode ...
+    interrupted_at = []
+    for seed, path in zip((3, 4), csvs, strict=True):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "interrupted" and (folder / f"seed_{seed}.ckpt").exists()
+        assert path.read_text().endswith("\n")  # whole lines only
+        rows = read_rows(path)
+        assert len(rows) == info["episodes"] >= 100
+        assert int(rows[-1]["env_steps"]) == info["env_steps"] < total
+        interrupted_at.append(len(rows))
+    # the same command again continues from the last finished episodes ...
     resumed = run_script(script, "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
     assert resumed.returncode == 0 and "resuming" in resumed.stderr
-    info = read_json(folder / "seed_3.json")
-    assert info["status"] == "completed" and info["resumed_at_episode"] == [len(rows)]
-    assert not (folder / "seed_3.ckpt").exists()
-    # ... and writes exactly the rows of a run that was never interrupted
-    straight = run_script(script, "--results-dir", str(tmp_path / "b"), "--quiet", *flags)
-    assert straight.returncode == 0
-    assert without_wall_time(read_rows(folder / "seed_3.csv")) == without_wall_time(
-        read_rows(tmp_path / "b" / "CartPole-v1" / name / "seed_3.csv"))
+    for seed, episodes in zip((3, 4), interrupted_at, strict=True):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "completed" and info["resumed_at_episode"] == [episodes]
+        assert not (folder / f"seed_{seed}.ckpt").exists()
+    # ... and writes exactly the rows of runs that were never interrupted
+    assert run_in_process(dqn if script == "dqn.py" else a2c, "--results-dir", str(tmp_path / "b"),
+                          "--quiet", *flags) == 0
+    for seed in (3, 4):
+        assert without_wall_time(read_rows(folder / f"seed_{seed}.csv")) == without_wall_time(
+            read_rows(tmp_path / "b" / "CartPole-v1" / name / f"seed_{seed}.csv"))
 
 
 def test_sigterm_stops_every_worker_and_each_run_says_so(tmp_path):
     folder = tmp_path / "CartPole-v1" / "actor_critic"
-    proc = start("actor_critic.py", tmp_path, "--total-steps", "1000000", "--runs", "2", "--workers", "2")
-    wait_for_rows([folder / "seed_42.csv", folder / "seed_43.csv"], 50)
+    proc = start("actor_critic.py", tmp_path, "--total-steps", "1000000", "--runs", "3", "--workers", "2")
+    wait_for_rows([folder / f"seed_{seed}.csv" for seed in (42, 43, 44)], 50)
     rc, seconds = stop_and_time(proc, signal.SIGTERM)
     assert rc == 128 + signal.SIGTERM and seconds < 3.0, (rc, seconds, proc.stderr.read())
-    for seed in (42, 43):
+    for seed in (42, 43, 44):
         info = read_json(folder / f"seed_{seed}.json")
         assert info["status"] == "interrupted"
         assert info["episodes"] == len(read_rows(folder / f"seed_{seed}.csv"))
@@ -207,15 +244,15 @@ def test_sigterm_stops_every_worker_and_each_run_says_so(tmp_path):
 
 def test_checked_flag_types_reject_what_they_should():
     with pytest.raises(argparse.ArgumentTypeError):
-        common.unit_interval("0")
-    assert common.unit_interval("1") == 1.0
+        cli.unit_interval("0")
+    assert cli.unit_interval("1") == 1.0
     with pytest.raises(argparse.ArgumentTypeError):
-        common.positive_float("nan")
+        cli.positive_float("nan")
 
 
-def test_a_killed_worker_fails_its_run_and_the_others_complete(tmp_path):
+def test_a_killed_worker_fails_its_runs_and_the_others_complete(tmp_path):
     folder = tmp_path / "CartPole-v1" / "a2c"
-    proc = start("a2c.py", tmp_path, "--total-steps", "15000", "--runs", "2", "--workers", "2")
+    proc = start("a2c.py", tmp_path, "--total-steps", "30000", "--runs", "2", "--workers", "2")
     wait_for_rows([folder / "seed_42.csv", folder / "seed_43.csv"], 20)
     workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
     pids = [int(pid) for pid in workers

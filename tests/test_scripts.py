@@ -1,17 +1,25 @@
-"""Each script through its command line: what it writes, reproducibility, and learning."""
+"""Each script through its command line: what it writes, the same rows for a run whatever batch it
+trains in (alone, among other seeds, with any --workers), and learning."""
 
 import numpy as np
 import pytest
-from helpers import read_json, read_rows, run_script, without_wall_time
+from helpers import read_json, read_rows, run_in_process, run_script, without_wall_time
 
-SCRIPTS = ["reinforce", "actor_critic", "a2c", "a2c_entropy"]
+import a2c
+import a2c_entropy
+import actor_critic
+import dqn
+import reinforce
+
+SCRIPTS = {"reinforce": reinforce, "actor_critic": actor_critic, "a2c": a2c, "a2c_entropy": a2c_entropy}
+DQN_FLAGS = ["--learning-starts", "500", "--train-freq", "4", "--target-update", "200"]
 
 
 @pytest.mark.parametrize("algorithm", SCRIPTS)
 def test_smoke_run_writes_consistent_csv_and_json(tmp_path, algorithm):
-    result = run_script(f"{algorithm}.py", "--total-steps", "3000", "--runs", "1", "--seed", "5",
-                        "--results-dir", str(tmp_path), "--quiet")
-    assert result.returncode == 0, result.stderr
+    status = run_in_process(SCRIPTS[algorithm], "--total-steps", "3000", "--runs", "1", "--seed", "5",
+                            "--results-dir", str(tmp_path), "--quiet")
+    assert status == 0
     folder = tmp_path / "CartPole-v1" / algorithm
     rows = read_rows(folder / "seed_5.csv")
     assert list(rows[0])[:4] == ["episode", "env_steps", "return", "length"]
@@ -22,39 +30,43 @@ def test_smoke_run_writes_consistent_csv_and_json(tmp_path, algorithm):
     # the run ends with the first episode that finishes at or after --total-steps
     assert int(rows[-1]["env_steps"]) >= 3000 > int(rows[-2]["env_steps"])
     info = read_json(folder / "seed_5.json")
-    assert info["status"] == "completed"
+    assert info["status"] == "completed" and info["script"] == f"{algorithm}.py"
     assert info["env_steps"] == int(rows[-1]["env_steps"]) and info["episodes"] == len(rows)
     assert info["config"]["seed"] == 5 and info["config"]["lr"] == 5e-4
-    assert "torch" in info["versions"]
+    assert "torch" in info["versions"] and info["numerics"]["pinned"]
 
 
-def test_same_seed_same_rows_different_seed_different_rows(tmp_path):
-    common_args = ["--total-steps", "4000", "--runs", "1", "--quiet"]
-    for name, seed in [("a", "1"), ("b", "1"), ("c", "2")]:
-        result = run_script("a2c.py", *common_args, "--seed", seed, "--results-dir", str(tmp_path / name))
-        assert result.returncode == 0, result.stderr
-    a, b = (without_wall_time(read_rows(tmp_path / n / "CartPole-v1/a2c/seed_1.csv")) for n in "ab")
-    c = without_wall_time(read_rows(tmp_path / "c" / "CartPole-v1/a2c/seed_2.csv"))
-    assert a == b
-    assert a != c
+INVARIANCE = {**{name: (module, []) for name, module in SCRIPTS.items()},
+              "dqn_replay_target": (dqn, DQN_FLAGS)}
 
 
-def test_rows_do_not_depend_on_the_number_of_workers(tmp_path):
-    for workers in ("1", "2"):
-        result = run_script("actor_critic.py", "--total-steps", "2000", "--runs", "2", "--workers", workers,
-                            "--results-dir", str(tmp_path / workers), "--quiet")
-        assert result.returncode == 0, result.stderr
-    for seed in (42, 43):
-        one, two = (without_wall_time(read_rows(tmp_path / w / f"CartPole-v1/actor_critic/seed_{seed}.csv"))
-                    for w in ("1", "2"))
-        assert one == two
+@pytest.mark.parametrize("algorithm", INVARIANCE)
+def test_a_runs_rows_do_not_depend_on_its_batch(tmp_path, algorithm):
+    """Seed 44 alone, as the last of --runs 3 (one batch of three), and with --workers 2 (batches
+    of two and one in two processes): the same rows; seeds 42 and 43 the same in both batchings."""
+    module, extra = INVARIANCE[algorithm]
+    flags = ["--total-steps", "2500", "--quiet", *extra]
+    assert run_in_process(module, *flags, "--runs", "1", "--seed", "44",
+                          "--results-dir", str(tmp_path / "alone")) == 0
+    assert run_in_process(module, *flags, "--runs", "3", "--workers", "1",
+                          "--results-dir", str(tmp_path / "batch")) == 0
+    result = run_script(f"{module.__name__}.py", *flags, "--runs", "3", "--workers", "2",
+                        "--results-dir", str(tmp_path / "workers"))
+    assert result.returncode == 0, result.stderr
+
+    def rows(where, seed):
+        return without_wall_time(read_rows(tmp_path / where / "CartPole-v1" / algorithm / f"seed_{seed}.csv"))
+
+    assert rows("alone", 44) == rows("batch", 44) == rows("workers", 44)
+    assert rows("batch", 42) == rows("workers", 42) and rows("batch", 43) == rows("workers", 43)
+    assert rows("batch", 42) != rows("batch", 43)  # the seeds differ
 
 
 def test_a2c_entropy_learns_clearly_above_random(tmp_path):
     """A random policy lasts about 22 steps on CartPole; 30k steps of A2C+entropy reach far more."""
-    result = run_script("a2c_entropy.py", "--total-steps", "30000", "--runs", "1", "--results-dir",
-                        str(tmp_path), "--quiet")
-    assert result.returncode == 0, result.stderr
+    status = run_in_process(a2c_entropy, "--total-steps", "30000", "--runs", "1",
+                            "--results-dir", str(tmp_path), "--quiet")
+    assert status == 0
     returns = [float(r["return"]) for r in read_rows(tmp_path / "CartPole-v1/a2c_entropy/seed_42.csv")]
     assert np.mean(returns[-20:]) > 44
     assert np.mean(returns[-20:]) > 2 * np.mean(returns[:20])

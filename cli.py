@@ -1,0 +1,155 @@
+"""The command line shared by the algorithm scripts: the parser, checked flag types, the check of
+``--env-id``, and ``main``, which turns the flags into seeded runs and launches them. Light to
+import (plot_results uses its parser): gymnasium, torch and the run machinery load when needed."""
+
+from __future__ import annotations
+
+import numerics
+
+import argparse
+import math
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+EXIT_FAILED, EXIT_USAGE = 1, 2
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows each flag's default and keeps the description's line breaks."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line on stderr and exit status 2.
+
+    ``algorithm`` names the script the parser belongs to and, unless ``variant`` names it from the
+    flags (DQN's four variants, for example), the results folder of its runs. ``batch_flags`` are
+    the flags that runs must share to train in one batch (the shapes of their networks)."""
+
+    algorithm = ""
+    variant: Callable[[argparse.Namespace], str] | None = None
+    batch_flags: tuple[str, ...] = ("env_id", "hidden_size")
+
+    def results_name(self, args: argparse.Namespace) -> str:
+        """The folder under ``<results-dir>/<env-id>/`` that holds the runs of these flags."""
+        return self.variant(args) if self.variant is not None else self.algorithm
+
+    def jobs(self, train: Callable, args: argparse.Namespace, name: str | None = None) -> list:
+        """The seeded runs (``planning.Job``) of these flags: seeds ``--seed`` .. ``--seed + --runs - 1``."""
+        from planning import Job
+
+        return [Job(name or self.results_name(args), train, args, seed, self.prog, self.batch_flags)
+                for seed in range(args.seed, args.seed + args.runs)]
+
+    def error(self, message: str):  # noqa: D102
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _checked(kind: type, allowed: str, ok: Callable[[float], bool]) -> Callable[[str], float]:
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {allowed}, got {text!r}") from None
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {allowed}, got {text}")
+        return value
+
+    return parse
+
+
+positive_int = _checked(int, "an integer >= 1", lambda v: v >= 1)
+positive_float = _checked(float, "a number > 0", lambda v: v > 0 and math.isfinite(v))
+nonnegative_float = _checked(float, "a number >= 0", lambda v: v >= 0 and math.isfinite(v))
+nonnegative_int = _checked(int, "an integer >= 0", lambda v: v >= 0)
+unit_interval = _checked(float, "a number in (0, 1]", lambda v: 0 < v <= 1)
+probability = _checked(float, "a number in [0, 1]", lambda v: 0 <= v <= 1)
+
+
+def add_run_flags(parser: argparse.ArgumentParser) -> None:
+    """The flags about running, shared by every entry point that trains."""
+    parser.add_argument("--results-dir", type=Path, default=Path("results"),
+                        help="root of the results: <results-dir>/<env-id>/<algorithm>/seed_<seed>.csv")
+    parser.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
+                        help="processes, each training a batch of runs together on one core; "
+                             "results do not depend on it")
+    parser.add_argument("--force", action="store_true",
+                        help="delete and rerun runs whose results already exist")
+    parser.add_argument("--gzip", action="store_true",
+                        help="compress each CSV to seed_<seed>.csv.gz when its run completes")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_parser(
+    algorithm: str, description: str, n_step: bool = False, entropy_coef: float | None = None,
+    lr: float = 5e-4,
+) -> ArgumentParser:
+    """The command line of one algorithm script. Defaults are the report's experiment."""
+    parser = ArgumentParser(prog=f"{algorithm}.py", description=description, formatter_class=HelpFormatter)
+    parser.add_argument("--env-id", default="CartPole-v1",
+                        help="gymnasium environment (discrete actions, flat Box observations)")
+    parser.add_argument("--total-steps", type=positive_int, default=1_000_000,
+                        help="environment steps per run; a run ends with the first episode that "
+                             "finishes at or after this many steps")
+    parser.add_argument("--seed", type=nonnegative_int, default=42,
+                        help="seed of the first run; run i uses seed + i")
+    parser.add_argument("--runs", type=positive_int, default=5,
+                        help="number of seeded runs; they train together, in batches")
+    parser.add_argument("--hidden-size", type=positive_int, default=128,
+                        help="units in the hidden layer of each network")
+    parser.add_argument("--lr", type=positive_float, default=lr, help="Adam learning rate of each network")
+    parser.add_argument("--gamma", type=unit_interval, default=0.99, help="discount factor")
+    if n_step:
+        parser.add_argument("--n-step", type=positive_int, default=1,
+                            help="estimation depth n of the critic's n-step target")
+    if entropy_coef is not None:
+        parser.add_argument("--entropy-coef", type=nonnegative_float, default=entropy_coef,
+                            help="weight beta of the entropy bonus")
+    add_run_flags(parser)
+    parser.algorithm = algorithm
+    return parser
+
+
+def check_env_id(parser: ArgumentParser, env_id: str) -> None:
+    """Stop with a usage error unless ``env_id`` is known and has spaces the scripts support."""
+    import gymnasium as gym
+
+    try:
+        gym.spec(env_id)
+    except gym.error.Error:
+        parser.error(f"argument --env-id: unknown environment {env_id!r} (see gymnasium.pprint_registry())")
+    try:
+        env = gym.make(env_id)
+    except Exception as exc:  # a registered env whose dependencies are missing, for example
+        parser.error(f"argument --env-id: cannot create {env_id!r}: {exc}")
+    obs_space, act_space = env.observation_space, env.action_space
+    env.close()
+    if not isinstance(act_space, gym.spaces.Discrete):
+        parser.error(f"argument --env-id: {env_id} has actions {act_space}; only Discrete is supported")
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        parser.error(f"argument --env-id: {env_id} has observations {obs_space}; "
+                     "only a flat (1-D) Box is supported")
+
+
+def check_numerics(parser: argparse.ArgumentParser) -> None:
+    """Stop with one line when the numerics should be pinned but are not."""
+    problem = numerics.check()
+    if problem:
+        parser.error(f"pinned numerics: {problem} (PINNED_NUMERICS=0 runs unpinned)")
+
+
+def run(train: Callable, parser: ArgumentParser, argv: list[str] | None = None) -> int:
+    """What an algorithm script does: parse and check the flags, run the seeds, return the exit
+    status. Bad flags exit (SystemExit) with status 2 and one line on stderr."""
+    args = parser.parse_args(argv)
+    check_env_id(parser, args.env_id)
+    check_numerics(parser)
+    import workers
+
+    return workers.launch(parser.jobs(train, args), args, parser)
+
+
+def main(train: Callable, parser: ArgumentParser) -> None:
+    """Entry point of an algorithm script."""
+    sys.exit(run(train, parser))

@@ -1,0 +1,401 @@
+"""The batch engine: the runs of one process train together, in lockstep.
+
+A batch is R runs of one script whose networks have the same shapes (the seeds of ``--runs``, the
+settings of a sweep). Each run keeps everything that makes it its own: its environment, its seed,
+flags and random streams (actions, resets, replay), its networks (a slice of the stacked ones), its
+Adam state and its files. They step together so that one NumPy forward pass chooses the actions of
+all R runs, and one batched torch update serves them all.
+
+Two ways to step, for the two kinds of script:
+- ``Runs.episodes(policy)``, for methods that update after each episode: rounds in which every
+  running run samples one whole episode with its current policy (runs whose episode ended wait
+  for the others), then the script makes one update per run (``Round``);
+- ``Runs.first_observations()``, ``step()``, ``log()`` and ``next_episodes()``, for methods that
+  learn within an episode (DQN): every run takes a step each time, and starts its next episode as
+  soon as one ends.
+
+A run's rows do not depend on the others: its random streams are its own, a batched kernel gives
+each run's slice the same result whatever the batch (``tests/test_batching.py`` checks it on this
+torch build), and an episode is padded to a length that depends on that episode alone.
+"""
+
+from __future__ import annotations
+
+import numerics
+
+import math
+import platform
+import time
+from collections.abc import Callable, Iterator
+from types import SimpleNamespace
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from common import Episodes, padded_length
+from planning import RUN_FLAGS, Job
+from runfiles import RunRecord, now
+
+NOISE_BLOCK = 128  # Gumbel noise for the actions is drawn this many steps at a time
+Report = Callable[[int, list[float]], None]  # (steps, finished episodes' returns) for the progress bar
+OnEnd = Callable[[int, str, "str | None"], None]  # (job index, status, error) when a run ends
+
+
+class NumericalError(Exception):
+    """A loss or a parameter became NaN or infinite."""
+
+
+def versions() -> dict:
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "gymnasium": gym.__version__, "numpy": np.__version__, "platform": platform.platform()}
+
+
+class Runs:
+    """The R runs of one batch: their environments, random streams, counters and files.
+
+    ``args`` holds each run's flags as arrays ``(R,)``; ``shared(name)`` is a flag every run of the
+    batch has the same (a network size). The script builds its stacked networks from
+    ``init_generators()``, registers what it learns with ``track`` (restored on resume,
+    checkpointed on interruption), then steps the runs.
+    """
+
+    def __init__(self, jobs: list[Job], should_stop: Callable[[], bool], report: Report,
+                 on_end: OnEnd | None = None) -> None:
+        self.jobs, self.size = jobs, len(jobs)
+        self._should_stop, self._report, self._on_end = should_stop, report, on_end
+        self.args = SimpleNamespace(**{name: np.array([getattr(j.args, name) for j in jobs])
+                                       for name in vars(jobs[0].args) if name not in RUN_FLAGS})
+        self.envs = [gym.make(j.args.env_id) for j in jobs]
+        self.obs_dim = int(self.envs[0].observation_space.shape[0])
+        self.n_actions = int(self.envs[0].action_space.n)
+        self.rngs = [np.random.default_rng(j.seed) for j in jobs]  # actions and replay, per run
+        self.episode = np.zeros(self.size, dtype=np.int64)  # the current (or last) episode's number
+        self.env_steps = np.zeros(self.size, dtype=np.int64)
+        self.status = ["running"] * self.size
+        self.errors: list[str | None] = [None] * self.size
+        self._first_reset = [True] * self.size  # the first reset seeds the environment
+        self._checkpoints = [torch.load(j.files.checkpoint) if j.files.checkpoint.exists() else None
+                             for j in jobs]
+        self._wall_before = [c["wall_seconds"] if c else 0.0 for c in self._checkpoints]
+        for k, c in enumerate(self._checkpoints):
+            if c is not None:
+                self.episode[k], self.env_steps[k] = c["episode"], c["env_steps"]
+        self._tracked: dict[str, object] = {}
+        self._stopped = False
+        self._obs = np.zeros((self.size, self.obs_dim), dtype=np.float32)  # each run's current observation
+        self._return = np.zeros(self.size)  # of each run's current episode
+        self._length = np.zeros(self.size, dtype=np.int64)
+        self._metrics: dict[int, dict] = {}  # the logged metrics of episodes that just ended
+        self.in_episode = np.zeros(self.size, dtype=bool)  # step-wise stepping: whose episode runs
+        self.stepped = np.zeros(self.size, dtype=bool)  # ... and who took the last step
+        self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
+        self._reported = np.minimum(self.env_steps, self.args.total_steps)
+        state = numerics.state()
+        self.records = [RunRecord(j.files, self._info(j, state), c["episode"] if c else None)
+                        for j, c in zip(jobs, self._checkpoints, strict=True)]
+
+    # -- what a training script uses ------------------------------------------------------------
+    def init_generators(self) -> list[torch.Generator]:
+        """One torch generator per run, seeded with the run's seed: its networks' initial weights."""
+        return [torch.Generator().manual_seed(j.seed) for j in self.jobs]
+
+    def shared(self, name: str):
+        """A flag that every run of the batch has the same value of (the batch is built so)."""
+        values = getattr(self.args, name)
+        if not np.all(values == values[0]):
+            raise ValueError(f"--{name.replace('_', '-')} differs within a batch: {values.tolist()}")
+        return values[0].item()
+
+    def track(self, **objects) -> None:
+        """Register what the runs learn: stacked objects with ``run_state(r)`` and
+        ``load_run_state(r, state)``. They are checkpointed per run on interruption and restored
+        for the runs that resume; the parameters of the networks are checked for non-finite values
+        after every update."""
+        self._tracked = objects
+        for k, checkpoint in enumerate(self._checkpoints):
+            if checkpoint is not None:
+                self._restore(k, checkpoint)
+
+    def episodes(self, policy: nn.Module) -> Iterator[Round]:
+        """Rounds in which every running run samples one whole episode with ``policy`` (its own
+        net of it), until every run has taken its ``--total-steps`` (or a stop is requested, between
+        two rounds). The script updates, then asks for the next round, which writes the rows."""
+        self._require_tracked()
+        while True:
+            runs = self._runs_to_continue()
+            if not runs:
+                return
+            collected = self._collect(policy, runs)
+            yield collected
+            self._end_episodes(runs)
+
+    def first_observations(self) -> np.ndarray:
+        """Start every running run's first episode; returns each run's observation ``(R, obs_dim)``."""
+        self._require_tracked()
+        for k in self._runs_to_continue():
+            self._start_episode(k)
+        return self._obs.copy()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One environment step of every run whose episode is under way (``stepped`` says which),
+        with its action from ``actions (R,)``. Returns ``next_obs (R, obs_dim)``, ``rewards (R,)``,
+        ``terminated (R,)`` and ``truncated (R,)``; rows of runs that did not step are zeros."""
+        next_obs = np.zeros_like(self._obs)
+        rewards = np.zeros(self.size)
+        terminated, truncated = np.zeros(self.size, dtype=bool), np.zeros(self.size, dtype=bool)
+        self.stepped = self.in_episode.copy()
+        for k in np.flatnonzero(self.stepped).tolist():
+            obs, reward, terminated[k], truncated[k], _ = self.envs[k].step(int(actions[k]))
+            next_obs[k], rewards[k] = obs, reward
+            self.env_steps[k] += 1
+            self._return[k] += reward
+            self._length[k] += 1
+        self._obs = next_obs.copy()
+        return next_obs, rewards, terminated, truncated
+
+    def log(self, run: int, **metrics: float | None) -> None:
+        """The metrics of run ``run``'s episode that just ended (None: nothing to report); its row
+        is written by ``next_episodes``."""
+        self._metrics[run] = metrics
+
+    def next_episodes(self) -> np.ndarray:
+        """Write the rows of the episodes logged since the last call, then start the next episode of
+        each of those runs that goes on. Returns each run's current observation ``(R, obs_dim)``."""
+        ended = sorted(self._metrics)
+        if not ended:
+            return self._obs.copy()
+        self.in_episode[ended] = False
+        self._end_episodes(ended)
+        if self._should_stop():
+            self._stopped = True
+        for k in ended:
+            if self.status[k] == "running" and not self._stopped:
+                self._start_episode(k)
+        return self._obs.copy()
+
+    # -- lifecycle, driven by execute() ---------------------------------------------------------
+    def start(self) -> None:
+        self._started = time.monotonic()
+        for record in self.records:
+            record.start()
+
+    def wall_seconds(self, run: int) -> float:
+        return self._wall_before[run] + time.monotonic() - self._started
+
+    def abort(self, error: str) -> None:
+        """The batch as a whole failed (an exception in the script): every run still going fails."""
+        for k in range(self.size):
+            if self.status[k] == "running":
+                self._end(k, "failed", error)
+
+    def close(self) -> None:
+        """End the runs still going: interrupted if a stop was requested (each saves its
+        checkpoint), else the script ended early, which is a fault."""
+        for k in range(self.size):
+            if self.status[k] != "running":
+                continue
+            if self._stopped and not self.in_episode[k]:
+                self.records[k].save_checkpoint(self._checkpoint(k))
+                self._end(k, "interrupted", None)
+            else:
+                self._end(k, "failed", "the training loop ended before the run's --total-steps")
+        self._flush_report()
+        for env in self.envs:
+            env.close()
+
+    # -- internals --------------------------------------------------------------------------------
+    def _info(self, job: Job, numerics_state: dict) -> dict:
+        return {"algorithm": job.algorithm, "script": job.script, "env_id": job.args.env_id,
+                "seed": job.seed, "config": job.config(), "versions": versions(),
+                "numerics": numerics_state, "host": platform.node(), "status": "running",
+                "start_time": now(), "end_time": None, "wall_seconds": None, "env_steps": 0,
+                "episodes": 0, "error": None, "resumed_at_episode": []}
+
+    def _require_tracked(self) -> None:
+        if any(c is not None for c in self._checkpoints) and not self._tracked:
+            raise RuntimeError("runs resume from checkpoints, but the script did not call runs.track()")
+
+    def _runs_to_continue(self) -> list[int]:
+        if self._should_stop():
+            self._stopped = True
+        return [] if self._stopped else [k for k in range(self.size) if self.status[k] == "running"]
+
+    def _reset(self, run: int) -> np.ndarray:
+        obs, _ = self.envs[run].reset(seed=self.jobs[run].seed if self._first_reset[run] else None)
+        self._first_reset[run] = False
+        return obs
+
+    def _start_episode(self, run: int) -> None:
+        self._obs[run] = self._reset(run)
+        self.episode[run] += 1
+        self._return[run], self._length[run] = 0.0, 0
+        self.in_episode[run] = True
+
+    def _collect(self, policy: nn.Module, runs: list[int]) -> Round:
+        """One whole episode of each of ``runs``, all stepping together."""
+        limit = self.envs[0].spec.max_episode_steps if self.envs[0].spec else None
+        capacity = limit or 1024
+        obs_buf = np.zeros((self.size, capacity + 1, self.obs_dim), dtype=np.float32)
+        act_buf = np.zeros((self.size, capacity), dtype=np.int64)
+        rew_buf = np.zeros((self.size, capacity), dtype=np.float32)
+        noise = np.zeros((self.size, NOISE_BLOCK, self.n_actions), dtype=np.float32)
+        x = self._obs  # each run's current observation; stale rows belong to runs not stepping
+        for k in runs:
+            self._start_episode(k)
+            obs_buf[k, 0] = x[k]
+        lengths, terminated = {}, {}
+        stepping, t, envs, returns = list(runs), 0, self.envs, self._return
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged run fails after its episode
+            while stepping:
+                if t % NOISE_BLOCK == 0:
+                    for k in stepping:  # Gumbel-max: argmax(logits + g) samples Categorical(logits)
+                        noise[k] = self.rngs[k].gumbel(size=(NOISE_BLOCK, self.n_actions))
+                if t == capacity:  # an episode longer than the buffers (no time limit): grow them
+                    obs_buf, act_buf, rew_buf = (np.concatenate([b, np.zeros_like(b[:, :capacity])], axis=1)
+                                                 for b in (obs_buf, act_buf, rew_buf))
+                    capacity *= 2
+                scores = policy.outputs(x)
+                scores += noise[:, t % NOISE_BLOCK]
+                actions = scores.argmax(1).tolist()
+                still = []
+                for k in stepping:
+                    obs, reward, term, trunc, _ = envs[k].step(actions[k])
+                    act_buf[k, t], rew_buf[k, t], obs_buf[k, t + 1] = actions[k], reward, obs
+                    returns[k] += reward
+                    if term or trunc:
+                        lengths[k], terminated[k] = t + 1, bool(term)
+                    else:
+                        x[k] = obs
+                        still.append(k)
+                stepping, t = still, t + 1
+        for k in runs:
+            self.env_steps[k] += lengths[k]
+            self._length[k] = lengths[k]
+            self.in_episode[k] = False
+        return Round(self, runs, lengths, terminated, obs_buf, act_buf, rew_buf)
+
+    def _end_episodes(self, runs: list[int]) -> None:
+        """Check the update for non-finite values, then write each run's row; a run that has its
+        steps completes, one with a non-finite value fails."""
+        finite = self._finite_parameters()
+        for k in runs:
+            if k not in self._metrics:
+                raise RuntimeError("the training loop must log every episode of every run")
+            metrics = self._metrics.pop(k)
+            where = f"episode {self.episode[k]} (env step {self.env_steps[k]})"
+            bad = [f"{name} is {value}" for name, value in metrics.items()
+                   if value is not None and not math.isfinite(value)]
+            if bad or not finite[k]:
+                error = bad[0] if bad else "a network parameter is not finite after the update of"
+                self._end(k, "failed", f"{error} {'at ' if bad else ''}{where}")
+                continue
+            self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
+                                int(self._length[k]), metrics, self.wall_seconds(k))
+            self.records[k].flush()
+            self._progress(k, float(self._return[k]))
+            if self.env_steps[k] >= self.args.total_steps[k]:
+                self._end(k, "completed", None)
+        if time.monotonic() - self._last_report > 0.2:
+            self._flush_report()
+
+    def _finite_parameters(self) -> np.ndarray:
+        """Per run: are all its network parameters finite? ``(R,)`` bool."""
+        finite = torch.ones(self.size, dtype=torch.bool)
+        for obj in self._tracked.values():
+            if isinstance(obj, nn.Module):
+                for p in obj.parameters():
+                    finite &= torch.isfinite(p.detach()).flatten(1).all(1)
+        return finite.numpy()
+
+    def _progress(self, run: int, episode_return: float) -> None:
+        steps = min(int(self.env_steps[run]), int(self.args.total_steps[run]))
+        self._pending_steps += steps - self._reported[run]
+        self._reported[run] = steps
+        self._pending_returns.append(episode_return)
+
+    def _flush_report(self) -> None:
+        if self._pending_steps or self._pending_returns:
+            self._report(self._pending_steps, self._pending_returns)
+        self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
+
+    def _end(self, run: int, status: str, error: str | None) -> None:
+        self.status[run], self.errors[run] = status, error
+        self.in_episode[run] = False
+        self.records[run].finish(status, error, compress=bool(self.jobs[run].args.gzip),
+                                 env_steps=int(self.env_steps[run]), episodes=int(self.episode[run]),
+                                 wall_seconds=round(self.wall_seconds(run), 3))
+        if self._on_end is not None:
+            self._flush_report()
+            self._on_end(run, status, error)
+
+    def _checkpoint(self, run: int) -> dict:
+        """Everything needed to continue run ``run`` exactly where it stopped (between episodes)."""
+        env = self.envs[run]
+        return {"episode": int(self.episode[run]), "env_steps": int(self.env_steps[run]),
+                "wall_seconds": self.wall_seconds(run),
+                "objects": {name: obj.run_state(run) for name, obj in self._tracked.items()},
+                "rng": self.rngs[run].bit_generator.state,
+                "env_rng": None if self._first_reset[run] else env.unwrapped.np_random.bit_generator.state}
+
+    def _restore(self, run: int, state: dict) -> None:
+        for name, obj in self._tracked.items():
+            obj.load_run_state(run, state["objects"][name])
+        self.rngs[run].bit_generator.state = state["rng"]
+        if state["env_rng"] is not None:
+            self.envs[run].reset(seed=self.jobs[run].seed)  # creates the env's generator; then restore it
+            self.envs[run].unwrapped.np_random.bit_generator.state = state["env_rng"]
+            self._first_reset[run] = False
+
+
+class Round:
+    """One round of episodes: one finished episode of each run in ``runs``."""
+
+    def __init__(self, owner: Runs, runs: list[int], lengths: dict[int, int], terminated: dict[int, bool],
+                 obs_buf: np.ndarray, act_buf: np.ndarray, rew_buf: np.ndarray) -> None:
+        self.runs = np.array(runs, dtype=np.int64)
+        self._owner, self._lengths, self._terminated = owner, lengths, terminated
+        self._buffers = obs_buf, act_buf, rew_buf
+
+    def groups(self) -> list[Episodes]:
+        """The round's episodes, grouped by the length they are padded to (``padded_length``):
+        each group is one batched pass of the networks."""
+        owner, (obs_buf, act_buf, rew_buf) = self._owner, self._buffers
+        by_length: dict[int, list[int]] = {}
+        for k in self.runs.tolist():
+            by_length.setdefault(padded_length(self._lengths[k]), []).append(k)
+        groups = []
+        for _, members in sorted(by_length.items()):
+            T = [self._lengths[k] for k in members]
+            groups.append(Episodes.of(
+                members, owner.size, [obs_buf[k, : t + 1] for k, t in zip(members, T, strict=True)],
+                [act_buf[k, :t] for k, t in zip(members, T, strict=True)],
+                [rew_buf[k, :t] for k, t in zip(members, T, strict=True)],
+                [self._terminated[k] for k in members],
+                SimpleNamespace(**{name: values[members] for name, values in vars(owner.args).items()})))
+        return groups
+
+    def log(self, episodes: Episodes, **metrics: torch.Tensor) -> None:
+        """The metrics ``(G,)`` of a group's update, one value per run; the rows are written when
+        the next round is asked for (after the optimiser's step)."""
+        values = {name: m.detach().tolist() for name, m in metrics.items()}
+        for g, k in enumerate(episodes.members):
+            self._owner.log(k, **{name: v[g] for name, v in values.items()})
+
+
+def execute(jobs: list[Job], should_stop: Callable[[], bool], report: Report,
+            on_end: OnEnd | None = None) -> list[tuple[str, str | None]]:
+    """Train one batch of jobs to their end; returns how each ended: (status, error)."""
+    torch.set_num_threads(1)
+    try:
+        runs = Runs(jobs, should_stop, report, on_end)
+        runs.start()
+    except Exception as exc:  # the batch could not start (a bad checkpoint, say): nothing ran
+        return [("failed", f"{type(exc).__name__}: {exc}")] * len(jobs)
+    try:
+        jobs[0].train(runs)
+    except Exception as exc:  # recorded in each run's JSON
+        runs.abort(f"{type(exc).__name__}: {exc}")
+    runs.close()
+    return list(zip(runs.status, runs.errors, strict=True))

@@ -1,0 +1,112 @@
+"""Planning runs: what a run is (``Job``), which to run (skip completed, resume interrupted, never
+overwrite without ``--force``), and which train together in one process (``batches``)."""
+
+from __future__ import annotations
+
+import numerics
+
+import argparse
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from runfiles import RunFiles
+
+RUN_FLAGS = ("results_dir", "workers", "force", "gzip", "quiet", "runs", "seed")  # how to run, not what
+NOT_RECORDED = ("runs", "workers", "force", "quiet")  # not part of a run's configuration
+NOT_COMPARED = ("results_dir", "gzip")  # recorded, but a run may continue under other values
+
+
+@dataclass
+class Job:
+    """One seeded run of one algorithm with its full configuration."""
+
+    algorithm: str  # names the results folder
+    train: Callable  # the script's train(runs); a module-level function, so workers can load it
+    args: argparse.Namespace
+    seed: int
+    script: str  # the script that makes it, e.g. a2c.py
+    batch_flags: tuple[str, ...] = ("env_id", "hidden_size")  # what runs training together share
+
+    @property
+    def folder(self) -> Path:
+        return Path(self.args.results_dir) / self.args.env_id / self.algorithm
+
+    @property
+    def files(self) -> RunFiles:
+        return RunFiles(self.folder, self.seed)
+
+    def config(self) -> dict:
+        config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(self.args).items()
+                  if k not in NOT_RECORDED}
+        config.update(seed=self.seed, algorithm=self.algorithm, pinned_numerics=numerics.requested())
+        return config
+
+    def batch_key(self) -> tuple:
+        """Runs with the same key can train in one batch: the same script and network shapes."""
+        return (self.script, *(getattr(self.args, flag) for flag in self.batch_flags))
+
+    def describe(self) -> str:
+        return f"{self.algorithm} seed {self.seed}"
+
+
+def existing_status(job: Job) -> str | None:
+    """``None`` when the job has no files yet, else what stands there: the status its JSON records,
+    or why it cannot be continued."""
+    files = job.files
+    if not files.any_exist():
+        return None
+    try:
+        info = json.loads(files.json.read_text())
+        status, config = info["status"], info["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return "unreadable"
+    wanted = job.config()
+    changed = sorted(k for k in set(config) | set(wanted)
+                     if k not in NOT_COMPARED and config.get(k) != wanted.get(k))
+    if changed:
+        return "a different configuration: " + ", ".join(
+            f"{k} {config.get(k)} there, {wanted.get(k)} now" for k in changed)
+    if status == "interrupted" and not files.checkpoint.exists():
+        return "interrupted without checkpoint"
+    return status
+
+
+def plan(jobs: list[Job], force: bool) -> tuple[list[Job], list[str], str | None]:
+    """Which jobs to run. Returns (jobs to run, notes, error). Nothing is written or deleted here."""
+    todo, notes, skipped = [], [], []
+    for job in jobs:
+        status = None if force else existing_status(job)
+        if status is None:
+            todo.append(job)
+        elif status == "completed":
+            skipped.append(f"{job.describe()}: already completed in {job.folder}, "
+                           "skipped (--force reruns it)")
+        elif status == "interrupted":
+            todo.append(job)
+            notes.append(f"{job.describe()}: resuming the interrupted run in {job.folder}")
+        else:
+            return [], notes, (f"results for {job.describe()} already exist in {job.folder} ({status}); "
+                               "rerun with --force to replace them, or use another --results-dir")
+    if len(skipped) > 3:  # one line for many
+        skipped = [f"{len(skipped)} runs already completed, skipped (--force reruns them)"]
+    return todo, skipped + notes, None
+
+
+def batches(jobs: list[Job], workers: int) -> list[list[int]]:
+    """The jobs (by index) grouped into batches that train together in one process: those with the
+    same ``batch_key``, in their order. While there are fewer batches than ``workers``, the largest
+    is split in two, so that every worker has one."""
+    groups: dict[tuple, list[int]] = {}
+    for i, job in enumerate(jobs):
+        groups.setdefault(job.batch_key(), []).append(i)
+    result = list(groups.values())
+    while len(result) < workers:
+        largest = max(result, key=len)
+        if len(largest) < 2:
+            break
+        half = (len(largest) + 1) // 2
+        position = result.index(largest)
+        result[position: position + 1] = [largest[:half], largest[half:]]
+    return result

@@ -1,0 +1,156 @@
+"""A run's files: where they are, and how they are written.
+
+For ``<results-dir>/<env-id>/<algorithm>/seed_<seed>``:
+- ``.csv`` (``.csv.gz`` once completed with ``--gzip``): a header, then one row per finished episode,
+  ``episode,env_steps,return,length``, the algorithm's own columns and ``wall_seconds``;
+- ``.json``: the configuration, versions, host, numerics, status and counters, written atomically;
+- ``.ckpt``: everything needed to continue exactly where an interrupted run stopped.
+Each is written through a ``.tmp`` beside it and renamed, except the CSV, which grows line by line
+and is cut back to the checkpoint's rows when the run resumes.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import gzip
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+CSV_COLUMNS = ("episode", "env_steps", "return", "length")
+
+
+def now() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write ``data`` atomically: a temporary file in the same folder, then a rename."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    """The paths of one run's files, temporaries included."""
+
+    folder: Path
+    seed: int
+
+    SUFFIXES = (".json", ".csv", ".csv.gz", ".ckpt")  # the run's files; the JSON says what they hold
+    TEMPORARY = (".json.tmp", ".csv.gz.tmp", ".ckpt.tmp")
+
+    def path(self, suffix: str) -> Path:
+        return self.folder / f"seed_{self.seed}{suffix}"
+
+    @property
+    def json(self) -> Path:
+        return self.path(".json")
+
+    @property
+    def csv(self) -> Path:
+        return self.path(".csv")
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.path(".ckpt")
+
+    def any_exist(self) -> bool:
+        return any(self.path(s).exists() for s in self.SUFFIXES)
+
+    def remove(self) -> None:
+        for suffix in self.SUFFIXES + self.TEMPORARY:
+            self.path(suffix).unlink(missing_ok=True)
+
+    def read_all(self) -> dict[str, bytes]:
+        """The files that exist, by suffix (to ship a run between machines)."""
+        return {s: self.path(s).read_bytes() for s in self.SUFFIXES if self.path(s).exists()}
+
+    def write_all(self, files: dict[str, bytes]) -> None:
+        """Put shipped files in place, each atomically, the JSON (the run's status) last; remove
+        those that did not come."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        for suffix in reversed(self.SUFFIXES):
+            if suffix in files:
+                tmp = self.path(suffix + ".tmp")
+                tmp.write_bytes(files[suffix])
+                os.replace(tmp, self.path(suffix))
+            else:
+                self.path(suffix).unlink(missing_ok=True)
+
+
+def gzip_file(path: Path) -> None:
+    """Replace ``path`` by ``path.gz`` (written atomically)."""
+    tmp = path.with_name(path.name + ".gz.tmp")
+    with path.open("rb") as src, gzip.open(tmp, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    os.replace(tmp, path.with_name(path.name + ".gz"))
+    path.unlink()
+
+
+class RunRecord:
+    """One run's CSV and JSON while it runs, and its checkpoint when it stops early.
+
+    ``info`` is the JSON's content; ``start`` writes it with status ``running`` and opens the CSV
+    (cut back to the checkpoint's rows when resuming), ``row`` appends an episode, ``finish``
+    records how the run ended."""
+
+    def __init__(self, files: RunFiles, info: dict, resumed_episode: int | None) -> None:
+        self.files, self.info = files, info
+        self.metrics: tuple[str, ...] | None = None  # the algorithm's columns, fixed by the first row
+        self._resumed = resumed_episode
+        self._csv = None
+
+    def start(self) -> None:
+        self.files.folder.mkdir(parents=True, exist_ok=True)
+        if self._resumed is not None:
+            old = json.loads(self.files.json.read_text())
+            self.info.update(start_time=old["start_time"],
+                             resumed_at_episode=old.get("resumed_at_episode", []) + [self._resumed])
+            lines = self.files.csv.read_text().splitlines(keepends=True)[: 1 + self._resumed]
+            self.files.csv.write_text("".join(lines))
+            self._csv = self.files.csv.open("a")
+            if self._resumed:
+                self.metrics = tuple(lines[0].rstrip("\n").split(",")[len(CSV_COLUMNS):-1])
+        else:
+            self._csv = self.files.csv.open("w")
+        self.write_info()
+
+    def row(self, episode: int, env_steps: int, episode_return: float, length: int,
+            metrics: dict[str, float | None], wall_seconds: float) -> None:
+        """Append one finished episode; a metric of None (nothing to report) is an empty field."""
+        if self.metrics is None:
+            self.metrics = tuple(metrics)
+            self._csv.write(",".join(CSV_COLUMNS + self.metrics + ("wall_seconds",)) + "\n")
+        elif tuple(metrics) != self.metrics:
+            raise ValueError(f"logged metrics {tuple(metrics)}, expected {self.metrics}")
+        fields = "".join("," if v is None else f"{v:.6g}," for v in metrics.values())
+        self._csv.write(f"{episode},{env_steps},{episode_return!r},{length},{fields}{wall_seconds:.3f}\n")
+
+    def flush(self) -> None:
+        self._csv.flush()
+
+    def write_info(self, **counters) -> None:
+        self.info.update(counters)
+        write_json(self.files.json, self.info)
+
+    def save_checkpoint(self, state: dict) -> None:
+        tmp = self.files.path(".ckpt.tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.files.checkpoint)
+
+    def finish(self, status: str, error: str | None, compress: bool, **counters) -> None:
+        """Close the CSV and record the end. The caller saves the checkpoint first when interrupted;
+        any other end deletes it."""
+        if self._csv is not None:
+            self._csv.close()
+        if status != "interrupted":
+            self.files.checkpoint.unlink(missing_ok=True)
+        if status == "completed" and compress:
+            gzip_file(self.files.csv)
+        self.write_info(status=status, error=error, end_time=now(), **counters)

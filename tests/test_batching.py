@@ -1,0 +1,171 @@
+"""Stacked runs: each run's slice of a batched computation equals the run computed alone.
+
+These are the properties the batch engine relies on, checked on this torch build: the stacked
+networks start as each run's own nn.Linear layers would, the stacked Adam is torch's Adam run by run,
+and a run's update (forward, loss, backward, Adam) gives the same bits whatever the other runs in
+its batch, their number, its position and the padding of the others' episodes. A kernel whose
+slices depend on the batch fails here.
+"""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+import a2c
+import a2c_entropy
+import actor_critic
+import common
+import dqn
+import reinforce
+
+
+def generators(seeds):
+    return [torch.Generator().manual_seed(s) for s in seeds]
+
+
+def test_each_run_starts_as_its_own_nn_linear_layers_under_its_seed():
+    init = generators([3, 7])
+    policy = common.policy_network(4, 2, 16, init)
+    value = common.value_network(4, 16, init)  # continues each run's stream after its policy
+    for r, seed in enumerate([3, 7]):
+        torch.manual_seed(seed)
+        layers = [nn.Linear(4, 16), nn.Linear(16, 2), nn.Linear(4, 16), nn.Linear(16, 1)]
+        stacked = [*zip(policy.weights, policy.biases, strict=True),
+                   *zip(value.weights, value.biases, strict=True)]
+        for layer, (w, b) in zip(layers, stacked, strict=True):
+            assert torch.equal(w[r], layer.weight.detach().T) and torch.equal(b[r], layer.bias.detach())
+
+
+def test_numpy_outputs_equal_the_torch_forward_and_follow_updates():
+    policy = common.policy_network(4, 3, 16, generators([0, 1, 2]))
+    obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
+    for _ in range(2):  # before and after an update: the NumPy arrays are views, not copies
+        with torch.no_grad():
+            expected = policy(torch.from_numpy(obs)[:, None, :])[:, 0].numpy()
+        np.testing.assert_allclose(policy.outputs(obs), expected, rtol=1e-5, atol=1e-6)
+        optimizer = common.Adam(policy.parameters(), lr=np.full(3, 0.1))
+        policy(torch.from_numpy(obs)[:, None, :]).sum().backward()
+        optimizer.step([0, 1, 2])
+
+
+def test_numpy_outputs_of_a_run_do_not_depend_on_the_batch():
+    seeds = list(range(13))
+    batch = common.policy_network(4, 2, 128, generators(seeds))
+    obs = np.random.default_rng(1).normal(size=(13, 4)).astype(np.float32)
+    together = batch.outputs(obs)
+    for r in (0, 5, 12):
+        alone = common.policy_network(4, 2, 128, generators([seeds[r]])).outputs(obs[r:r + 1])
+        assert np.array_equal(together[r], alone[0])
+
+
+def test_adam_is_torch_adam_run_by_run_bit_for_bit():
+    """Three runs with their own learning rates; run 1 sits out two of the five steps."""
+    lrs = [1e-3, 5e-4, 2e-2]
+    rng = torch.Generator().manual_seed(0)
+    stacked = nn.Parameter(torch.randn(3, 5, 4, generator=rng))
+    alone = [nn.Parameter(stacked[r].detach().clone()) for r in range(3)]
+    ours = common.Adam([stacked], lr=np.array(lrs))
+    theirs = [torch.optim.Adam([p], lr=lr, foreach=False) for p, lr in zip(alone, lrs, strict=True)]
+    for step in range(5):
+        grad = torch.randn(3, 5, 4, generator=rng)
+        runs = [0, 2] if step in (1, 3) else [0, 1, 2]
+        stacked.grad = grad.clone()
+        ours.step(runs)
+        for r in runs:
+            alone[r].grad = grad[r].clone()
+            theirs[r].step()
+    for r in range(3):
+        assert torch.equal(stacked[r], alone[r])
+    assert ours.steps.tolist() == [5, 3, 5]
+
+
+def episode_data(seed: int, T: int) -> tuple:
+    rng = np.random.default_rng(seed)
+    return (rng.normal(size=(T + 1, 4)).astype(np.float32), rng.integers(0, 2, size=T),
+            rng.uniform(0, 2, size=T).astype(np.float32), bool(seed % 2))
+
+
+ARGS = {"gamma": 0.97, "n_step": 3, "entropy_coef": 0.05, "lr": 1e-3}
+
+
+def update(script, seeds: list[int], data: list[tuple], members: list[int] | None = None) -> list[list]:
+    """One update of ``script`` for a batch of runs (seeds), on one episode each, in one group of
+    ``members`` (all by default). Returns, per member, the logged losses and the new parameters."""
+    members = list(range(len(seeds))) if members is None else members
+    init = generators(seeds)
+    nets = [common.policy_network(4, 2, 128, init)]
+    if script is not reinforce:
+        nets.append(common.value_network(4, 128, init))
+    optimizer = common.Adam([p for n in nets for p in n.parameters()], lr=np.full(len(seeds), ARGS["lr"]))
+    args = SimpleNamespace(**{k: np.full(len(members), v) for k, v in ARGS.items()})
+    episodes = common.Episodes.of(members, len(seeds), *zip(*[data[m] for m in members], strict=True), args)
+    out = script.losses(*nets, episodes)
+    total = out[0] if script is reinforce else out[0] + out[1]
+    total.sum().backward()
+    optimizer.step(members)
+    logged = [o.detach() if o.dim() == 1 else episodes.mean(o.detach()) for o in out]
+    return [[x[g] for x in logged] + [p[m].detach().clone() for n in nets for p in n.parameters()]
+            for g, m in enumerate(members)]
+
+
+@pytest.mark.parametrize("script", [reinforce, actor_critic, a2c, a2c_entropy])
+def test_a_runs_update_does_not_depend_on_its_batch(script):
+    lengths = [500, 23, 137, 64, 9, 333, 200, 480, 31, 77, 250, 499, 12]
+    data = [episode_data(s, T) for s, T in enumerate(lengths)]
+    seeds = list(range(100, 113))
+    alone = {r: update(script, [seeds[r]], [data[r]])[0] for r in range(len(lengths))}
+
+    def same(a, b):
+        return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+    for size in (2, 3, 5, 8, 13):  # batches of several sizes, all runs in one group (padded to 512)
+        together = update(script, seeds[:size], data[:size])
+        assert all(same(together[r], alone[r]) for r in range(size)), size
+    for group in ([1, 2, 5], [0, 3]):  # a group that is part of its batch
+        together = update(script, seeds[:6], data[:6], members=group)
+        assert all(same(t, alone[m]) for t, m in zip(together, group, strict=True))
+    # one length class, as the engine groups them: runs whose episodes pad to 256
+    group = [r for r, T in enumerate(lengths) if common.padded_length(T) == 256]
+    together = update(script, seeds, data, members=group)
+    assert all(same(t, alone[m]) for t, m in zip(together, group, strict=True))
+
+
+def test_a_runs_dqn_update_does_not_depend_on_its_batch():
+    def minibatch(seed):
+        rng = np.random.default_rng(seed)
+        return (rng.normal(size=(128, 4)).astype(np.float32), rng.integers(0, 2, size=128),
+                np.ones(128, np.float32), rng.normal(size=(128, 4)).astype(np.float32),
+                (rng.random(128) < 0.05).astype(np.float32))
+
+    def run(seeds, learners):
+        init = generators(seeds)
+        q = common.policy_network(4, 2, 128, init)
+        target = q.copy()
+        optimizer = common.Adam(q.parameters(), lr=np.full(len(seeds), 2.5e-4))
+        batch = tuple(torch.from_numpy(np.stack(x)) for x in zip(*[minibatch(seeds[r]) for r in learners],
+                                                                  strict=True))
+        index = None if len(learners) == len(seeds) else torch.tensor(learners)
+        loss = dqn.q_loss(q, target, batch, index, torch.full((len(learners), 1), 0.99))
+        loss.sum().backward()
+        optimizer.step(learners)
+        return [[loss[g].detach()] + [p[r].detach().clone() for p in q.parameters()]
+                for g, r in enumerate(learners)]
+
+    seeds = list(range(10))
+    alone = [run([s], [0])[0] for s in seeds]
+    for size in (2, 5, 10):
+        for r, got in enumerate(run(seeds[:size], list(range(size)))):
+            assert all(torch.equal(x, y) for x, y in zip(got, alone[r], strict=True))
+    for got, r in zip(run(seeds, [1, 4, 9]), [1, 4, 9], strict=True):
+        assert all(torch.equal(x, y) for x, y in zip(got, alone[r], strict=True))
+
+
+def test_padded_length_depends_on_the_episode_alone():
+    lengths = [common.padded_length(T) for T in (1, 16, 17, 100, 256, 257, 500)]
+    assert lengths == [16, 16, 32, 128, 256, 512, 512]
+    assert all(T <= common.padded_length(T) < max(32, 2 * T) for T in range(1, 2000))
+    assert math.log2(common.padded_length(777)).is_integer()
