@@ -21,7 +21,7 @@ def losses(policy: common.StackedMLP, value: common.StackedMLP,
     """Actor and critic losses of each run's episode ``(G,)``, and the policy's entropy per step
     ``(G, P)``."""
     args = episodes.args  # each run's flags, (G,)
-    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then padding
+    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then zeros
 
     # Critic: V(s_0) .. V(s_T) in one pass, then the n-step targets from detached values.
     values = value(observations, episodes.runs).squeeze(-1)  # (G, P + 1)
@@ -45,15 +45,14 @@ def train(runs: engine.Runs) -> None:
     runs.track(policy=policy, value=value, optimizer=optimizer)
 
     # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
-    # then takes one update on it (the gradient of its own loss; the sum over runs keeps them apart).
-    for sampled in runs.episodes(policy):
+    # then takes one update on it: the gradient of its own loss (the sum over runs keeps them apart).
+    for episodes in runs.episodes(policy):
+        policy_loss, value_loss, entropy = losses(policy, value, episodes)
         optimizer.zero_grad()
-        for episodes in sampled.groups():  # episodes padded to the same length: one batched pass
-            policy_loss, value_loss, entropy = losses(policy, value, episodes)
-            (policy_loss + value_loss).sum().backward()
-            sampled.log(episodes, policy_loss=policy_loss, value_loss=value_loss,
-                        entropy=episodes.mean(entropy))
-        optimizer.step(sampled.runs)
+        (policy_loss + value_loss).sum().backward()
+        optimizer.step(episodes.members)
+        runs.log(episodes.members, policy_loss=policy_loss, value_loss=value_loss,
+                 entropy=episodes.mean(entropy))
 
 
 def parser() -> cli.ArgumentParser:

@@ -227,8 +227,8 @@ def n_step_targets(
 # Episodes
 # --------------------------------------------------------------------------------------------------
 def padded_length(steps: int) -> int:
-    """The length an episode of ``steps`` steps is padded to: the next power of two, at least 16.
-    It depends on the episode alone, so a run's update has the same shapes in any batch."""
+    """The power of two, at least 16, that an episode of ``steps`` steps needs. Episodes are padded
+    to such lengths only: a run's update is then the same padded to its own or to a longer one."""
     return max(16, 1 << (steps - 1).bit_length())
 
 

@@ -167,10 +167,12 @@ def train(runs: engine.Runs) -> None:
         if refresh.any():
             target_network.copy_runs(q_network, np.flatnonzero(refresh))
 
-        # Each run whose episode ended logs it, then starts its next one.
-        for r in np.flatnonzero(runs.stepped & (terminated | truncated)):
-            runs.log(r, q_loss=loss_sum[r] / updates[r] if updates[r] else None, epsilon=float(explore[r]))
-            loss_sum[r], updates[r] = 0.0, 0
+        # Each run whose episode ended logs it (the mean loss of its updates in it), then starts anew.
+        ended = np.flatnonzero(runs.stepped & (terminated | truncated))
+        if len(ended):
+            runs.log(ended, q_loss=[loss_sum[r] / updates[r] if updates[r] else None for r in ended],
+                     epsilon=explore[ended])
+            loss_sum[ended], updates[ended] = 0.0, 0
         obs = runs.next_episodes()
 
 

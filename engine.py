@@ -9,14 +9,15 @@ all R runs, and one batched torch update serves them all.
 Two ways to step, for the two kinds of script:
 - ``Runs.episodes(policy)``, for methods that update after each episode: rounds in which every
   running run samples one whole episode with its current policy (runs whose episode ended wait
-  for the others), then the script makes one update per run (``Round``);
+  for the others), then the script makes one batched update, one step per run, and ``log``s;
 - ``Runs.first_observations()``, ``step()``, ``log()`` and ``next_episodes()``, for methods that
   learn within an episode (DQN): every run takes a step each time, and starts its next episode as
   soon as one ends.
 
-A run's rows do not depend on the others: its random streams are its own, a batched kernel gives
-each run's slice the same result whatever the batch (``tests/test_batching.py`` checks it on this
-torch build), and an episode is padded to a length that depends on that episode alone.
+A run's rows do not depend on the others: its random streams are its own, and a batched kernel
+gives each run's slice the same result whatever the batch, the run's place in it and the padding of
+its episode to a longer power of two (``tests/test_batching.py`` checks all three on this torch
+build).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from common import Episodes, padded_length
+from common import Episodes
 from planning import RUN_FLAGS, Job
 from runfiles import RunRecord, now
 
@@ -118,10 +119,11 @@ class Runs:
             if checkpoint is not None:
                 self._restore(k, checkpoint)
 
-    def episodes(self, policy: nn.Module) -> Iterator[Round]:
+    def episodes(self, policy: nn.Module) -> Iterator[Episodes]:
         """Rounds in which every running run samples one whole episode with ``policy`` (its own
         net of it), until every run has taken its ``--total-steps`` (or a stop is requested, between
-        two rounds). The script updates, then asks for the next round, which writes the rows."""
+        two rounds). Each round is one ``Episodes``, padded to the power of two of its longest
+        episode. The script updates and logs, then asks for the next round, which writes the rows."""
         self._require_tracked()
         while True:
             runs = self._runs_to_continue()
@@ -155,10 +157,14 @@ class Runs:
         self._obs = next_obs.copy()
         return next_obs, rewards, terminated, truncated
 
-    def log(self, run: int, **metrics: float | None) -> None:
-        """The metrics of run ``run``'s episode that just ended (None: nothing to report); its row
-        is written by ``next_episodes``."""
-        self._metrics[run] = metrics
+    def log(self, runs: list[int] | np.ndarray, **metrics) -> None:
+        """The metrics of the episodes of ``runs`` that just ended: one sequence (a tensor, an array
+        or a list) per metric, a value per run (None: nothing to report). The rows are written when
+        the next round (``episodes``) or the next steps (``next_episodes``) are asked for, after the
+        update."""
+        values = {name: m.tolist() if hasattr(m, "tolist") else list(m) for name, m in metrics.items()}
+        for g, k in enumerate(np.asarray(runs).tolist()):
+            self._metrics[k] = {name: v[g] for name, v in values.items()}
 
     def next_episodes(self) -> np.ndarray:
         """Write the rows of the episodes logged since the last call, then start the next episode of
@@ -233,7 +239,7 @@ class Runs:
         self._return[run], self._length[run] = 0.0, 0
         self.in_episode[run] = True
 
-    def _collect(self, policy: nn.Module, runs: list[int]) -> Round:
+    def _collect(self, policy: nn.Module, runs: list[int]) -> Episodes:
         """One whole episode of each of ``runs``, all stepping together."""
         limit = self.envs[0].spec.max_episode_steps if self.envs[0].spec else None
         capacity = limit or 1024
@@ -274,7 +280,10 @@ class Runs:
             self.env_steps[k] += lengths[k]
             self._length[k] = lengths[k]
             self.in_episode[k] = False
-        return Round(self, runs, lengths, terminated, obs_buf, act_buf, rew_buf)
+        args = SimpleNamespace(**{name: values[runs] for name, values in vars(self.args).items()})
+        return Episodes.of(runs, self.size, [obs_buf[k, : lengths[k] + 1] for k in runs],
+                           [act_buf[k, : lengths[k]] for k in runs], [rew_buf[k, : lengths[k]] for k in runs],
+                           [terminated[k] for k in runs], args)
 
     def _end_episodes(self, runs: list[int]) -> None:
         """Check the update for non-finite values, then write each run's row; a run that has its
@@ -347,41 +356,6 @@ class Runs:
             self.envs[run].reset(seed=self.jobs[run].seed)  # creates the env's generator; then restore it
             self.envs[run].unwrapped.np_random.bit_generator.state = state["env_rng"]
             self._first_reset[run] = False
-
-
-class Round:
-    """One round of episodes: one finished episode of each run in ``runs``."""
-
-    def __init__(self, owner: Runs, runs: list[int], lengths: dict[int, int], terminated: dict[int, bool],
-                 obs_buf: np.ndarray, act_buf: np.ndarray, rew_buf: np.ndarray) -> None:
-        self.runs = np.array(runs, dtype=np.int64)
-        self._owner, self._lengths, self._terminated = owner, lengths, terminated
-        self._buffers = obs_buf, act_buf, rew_buf
-
-    def groups(self) -> list[Episodes]:
-        """The round's episodes, grouped by the length they are padded to (``padded_length``):
-        each group is one batched pass of the networks."""
-        owner, (obs_buf, act_buf, rew_buf) = self._owner, self._buffers
-        by_length: dict[int, list[int]] = {}
-        for k in self.runs.tolist():
-            by_length.setdefault(padded_length(self._lengths[k]), []).append(k)
-        groups = []
-        for _, members in sorted(by_length.items()):
-            T = [self._lengths[k] for k in members]
-            groups.append(Episodes.of(
-                members, owner.size, [obs_buf[k, : t + 1] for k, t in zip(members, T, strict=True)],
-                [act_buf[k, :t] for k, t in zip(members, T, strict=True)],
-                [rew_buf[k, :t] for k, t in zip(members, T, strict=True)],
-                [self._terminated[k] for k in members],
-                SimpleNamespace(**{name: values[members] for name, values in vars(owner.args).items()})))
-        return groups
-
-    def log(self, episodes: Episodes, **metrics: torch.Tensor) -> None:
-        """The metrics ``(G,)`` of a group's update, one value per run; the rows are written when
-        the next round is asked for (after the optimiser's step)."""
-        values = {name: m.detach().tolist() for name, m in metrics.items()}
-        for g, k in enumerate(episodes.members):
-            self._owner.log(k, **{name: v[g] for name, v in values.items()})
 
 
 def execute(jobs: list[Job], should_stop: Callable[[], bool], report: Report,

@@ -94,19 +94,20 @@ def plan(jobs: list[Job], force: bool) -> tuple[list[Job], list[str], str | None
     return todo, skipped + notes, None
 
 
-def batches(jobs: list[Job], workers: int) -> list[list[int]]:
+def batches(jobs: list[Job], workers: int, largest: int | None = None) -> list[list[int]]:
     """The jobs (by index) grouped into batches that train together in one process: those with the
-    same ``batch_key``, in their order. While there are fewer batches than ``workers``, the largest
-    is split in two, so that every worker has one."""
+    same ``batch_key``, in their order, at most ``largest`` to a batch. While there are fewer
+    batches than ``workers``, the largest is split in two, so that every worker has one."""
     groups: dict[tuple, list[int]] = {}
     for i, job in enumerate(jobs):
         groups.setdefault(job.batch_key(), []).append(i)
-    result = list(groups.values())
+    size = largest or len(jobs)
+    result = [group[i: i + size] for group in groups.values() for i in range(0, len(group), size)]
     while len(result) < workers:
-        largest = max(result, key=len)
-        if len(largest) < 2:
+        biggest = max(result, key=len)
+        if len(biggest) < 2:
             break
-        half = (len(largest) + 1) // 2
-        position = result.index(largest)
-        result[position: position + 1] = [largest[:half], largest[half:]]
+        half = (len(biggest) + 1) // 2
+        position = result.index(biggest)
+        result[position: position + 1] = [biggest[:half], biggest[half:]]
     return result

@@ -22,6 +22,8 @@ not complete are left out of the figures and counted as incomplete in the summar
 
 from __future__ import annotations
 
+import numerics  # noqa: F401  (first: the same NumPy code paths as the runs)
+
 import argparse
 import csv
 import gzip
@@ -208,11 +210,16 @@ class Summary:
     auc: tuple[float, float, float]
 
 
+def final_returns(alg: AlgorithmRuns) -> np.ndarray:
+    """Each completed run's final return: the mean of its last 100 episodes, ``(runs,)``."""
+    return np.array([r.returns[-FINAL_EPISODES:].mean() for r in alg.runs])
+
+
 def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int) -> Summary:
     nan3 = (float("nan"),) * 3
     if not alg.runs:
         return Summary(alg.name, 0, len(alg.incomplete), nan3, float("nan"), 0, nan3)
-    final = np.array([r.returns[-FINAL_EPISODES:].mean() for r in alg.runs])
+    final = final_returns(alg)
     auc = np.array([on_grid(r, grid, window).mean() for r in alg.runs])
     solve = np.array([steps_to_threshold(r) for r in alg.runs])
     return Summary(alg.name, len(alg.runs), len(alg.incomplete),

@@ -18,7 +18,7 @@ import engine
 def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor]:
     """Policy loss of each run's episode ``(G,)``, and the policy's entropy per step ``(G, P)``."""
     args = episodes.args  # each run's flags, (G,)
-    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then padding
+    observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then zeros
 
     # Monte-Carlo estimate of Q(s_t, a_t): the discounted reward-to-go G_t.
     returns = episodes.discounted_returns(args.gamma)  # (G, P)
@@ -38,14 +38,13 @@ def train(runs: engine.Runs) -> None:
     runs.track(policy=policy, optimizer=optimizer)
 
     # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
-    # then takes one update on it (the gradient of its own loss; the sum over runs keeps them apart).
-    for sampled in runs.episodes(policy):
+    # then takes one update on it: the gradient of its own loss (the sum over runs keeps them apart).
+    for episodes in runs.episodes(policy):
+        policy_loss, entropy = losses(policy, episodes)
         optimizer.zero_grad()
-        for episodes in sampled.groups():  # episodes padded to the same length: one batched pass
-            policy_loss, entropy = losses(policy, episodes)
-            policy_loss.sum().backward()
-            sampled.log(episodes, policy_loss=policy_loss, entropy=episodes.mean(entropy))
-        optimizer.step(sampled.runs)
+        policy_loss.sum().backward()
+        optimizer.step(episodes.members)
+        runs.log(episodes.members, policy_loss=policy_loss, entropy=episodes.mean(entropy))
 
 
 def parser() -> cli.ArgumentParser:

@@ -13,6 +13,9 @@ With the default --results-dir, the summary tables in README.md are regenerated 
 
 The ablations are sweeps (sweep.py) of 5 settings x the same seeds: the n-step depth of AC and of
 A2C, and the entropy coefficient of A2C + entropy, drawn by plot_results.py --sweep.
+
+A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
+(compare.py): identical rows, or final returns that agree statistically, or that differ.
 """
 
 import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
@@ -24,6 +27,7 @@ import a2c
 import a2c_entropy
 import actor_critic
 import cli
+import compare
 import dqn
 import plot_results
 import reinforce
@@ -43,6 +47,10 @@ ABLATIONS = [  # (script, --grid); sweeps over the same flag share one figure
 ]
 
 
+def ablation_name(script: str, grid: str) -> str:
+    return f"{script}-{grid.split('=')[0]}"  # the README's blocks are named after it
+
+
 def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     """The ablation sweeps (each run with ``run_flags``, as in the main experiment), then their
     figures; returns the exit status."""
@@ -50,8 +58,7 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
              *(["--quiet"] if args.quiet else [])]
     folders: dict[str, list[str]] = {}
     for script, grid in ABLATIONS:
-        flag = grid.split("=")[0]
-        name = f"{script}-{flag}"  # the README's blocks are named after it
+        flag, name = grid.split("=")[0], ablation_name(script, grid)
         status = sweep.main([script, "--grid", grid, "--name", name, *flags])
         if status != 0:
             return status
@@ -72,6 +79,9 @@ def main() -> None:
     parser.add_argument("--seed", type=cli.nonnegative_int, default=42, help="seed of the first run")
     parser.add_argument("--ablations", action="store_true",
                         help="then run and draw the ablation sweeps (75 more runs)")
+    parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
+                        help="end with a verdict on each method against the runs in DIR (compare.py); "
+                             "None: this project's results/ unless --results-dir is results/ itself")
     cli.add_run_flags(parser)
     args = parser.parse_args()
     cli.check_numerics(parser)
@@ -90,7 +100,24 @@ def main() -> None:
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     if status == 0 and args.ablations:
         status = run_ablations(args, flags, readme)
+    against = args.compare or (None if in_repo else root / "results")
+    if status == 0 and against is not None:
+        status = verdicts(args, against)
     sys.exit(status)
+
+
+def verdicts(args, against: Path) -> int:
+    """Print compare.py's table for the main experiment, and for each ablation sweep run here."""
+    folders = [("the main experiment", args.results_dir, against)]
+    if args.ablations:
+        folders += [(f"the sweep {name}", args.results_dir / "sweeps" / name, against / "sweeps" / name)
+                    for name in (ablation_name(script, grid) for script, grid in ABLATIONS)]
+    for title, mine, theirs in folders:
+        print(f"\nThis reproduction ({mine}) against {theirs}, {title}:\n", file=sys.stderr)
+        status = compare.main([str(mine), str(theirs)])
+        if status != 0:
+            return status
+    return 0
 
 
 if __name__ == "__main__":

@@ -109,10 +109,11 @@ def _worker(tasks: mp.Queue, events: mp.Queue) -> None:
         engine.execute(jobs, stop, report, on_end)
 
 
-def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag) -> list[Outcome]:
-    """Execute ``jobs`` in batches (``planning.batches``), in this process (one worker) or in
-    ``workers`` processes, until ``stop``."""
-    tasks = batches(jobs, workers)
+def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag,
+             largest_batch: int | None = None) -> list[Outcome]:
+    """Execute ``jobs`` in batches (``planning.batches``, at most ``largest_batch`` runs each), in
+    this process (one worker) or in ``workers`` processes, until ``stop``."""
+    tasks = batches(jobs, workers, largest_batch)
     progress = Progress(jobs, quiet)
     try:
         if min(workers, len(tasks)) <= 1:

@@ -16,9 +16,26 @@ from collections import deque
 import gymnasium as gym
 import numpy as np
 import torch
+from torch import nn
 from torch.distributions import Categorical
 
-from common import policy_network, value_network
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them, as the scripts' networks (one run's)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def policy_network(obs_dim: int, n_actions: int, hidden_size: int) -> nn.Sequential:
+    return mlp([obs_dim, hidden_size, n_actions])
+
+
+def value_network(obs_dim: int, hidden_size: int) -> nn.Sequential:
+    return mlp([obs_dim, hidden_size, 1])
 
 
 def train(algorithm: str, total_steps: int, seed: int, lr: float = 5e-4, gamma: float = 0.99,

@@ -1,14 +1,22 @@
-"""Throughput benchmark: the project's training loop against the common-way reference.
+"""Throughput benchmark: the batch engine against the same engine with one run per process (K = 1)
+and against the common-way reference, each algorithm in one invocation.
 
-    python benchmarks/throughput.py [--steps 200000] [--reference-steps 20000] [--algorithms a2c ...]
+    python benchmarks/throughput.py [--runs 10] [--steps 300000] [--workers 2] [--reference-steps 50000]
+                                    [--algorithms a2c dqn ...] [--readme README.md]
 
-Each measurement runs in a fresh process pinned to one core with one torch thread. For every
-algorithm the project's loop (``common.execute``: collection, updates, CSV logging) and the reference
-(``benchmarks/reference.py``) run one after the other, so drift of the machine hits both. Printed per
-algorithm: steps/s of each and their ratio, over the project's whole measured run and over the same
-first steps the reference ran (the same phase of learning); the share of time spent collecting
-episodes; and peak resident memory.
+For each algorithm, one after the other, so that drift of the machine hits all three:
+- engine: --runs runs of --steps steps, trained in batches by --workers processes (the scripts'
+  own machinery: planning, worker processes, files);
+- engine, K = 1: the same runs, each alone in its process, --workers at a time;
+- reference (benchmarks/reference.py, the common way): --workers runs of --reference-steps steps,
+  one per process.
+Every process runs one torch thread on its own core. Printed per algorithm: steps/s per core of each
+(all steps over wall time, start-up included, per worker), over the whole runs and over the first
+--reference-steps steps of every run (the phase of learning the reference ran), the ratios, and
+the peak resident memory of one process.
 """
+
+from __future__ import annotations
 
 import argparse
 import concurrent.futures
@@ -25,94 +33,82 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-# the policy-gradient scripts in the report's order, then DQN (its default variant, replay + target);
-# named here rather than taken from plot_results, whose scipy import would weigh on every measured
-# process's memory
-SCRIPTS = ["reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn"]
+import numerics  # noqa: E402  (first of the project's modules: pins the numerics)
+
+SCRIPTS = ["reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn"]  # the report's order, then DQN
 
 
-def _prepare() -> None:
-    """One core, one torch thread, and the one-time lazy imports of torch done before timing."""
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+def _peak_children_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
+def measure_engine(algorithm: str, runs: int, steps: int, workers: int, first: int, alone: bool) -> dict:
+    """Train ``runs`` runs in a fresh folder with the engine; ``alone``: one run per batch."""
+    import importlib
+
+    import planning
+    import workers as running
+
+    module = importlib.import_module(algorithm)
+    with tempfile.TemporaryDirectory() as results:
+        parser = module.parser()
+        args = parser.parse_args(["--total-steps", str(steps), "--runs", str(runs), "--results-dir", results])
+        jobs = parser.jobs(module.train, args)
+        batches = planning.batches(jobs, workers, 1 if alone else None)
+        start = time.perf_counter()
+        outcomes = running.run_jobs(jobs, workers, True, running.StopFlag(), 1 if alone else None)
+        seconds = time.perf_counter() - start
+        assert all(o.status == "completed" for o in outcomes), [o.error for o in outcomes]
+        done, first_seconds = 0, 0.0
+        for batch in batches:  # the wall time each batch took for its runs' first ``first`` steps
+            reached = []
+            for i in batch:
+                rows = [line.split(",") for line in jobs[i].files.csv.read_text().splitlines()[1:]]
+                done += int(rows[-1][1])
+                reached.append(next(float(r[-1]) for r in rows if int(r[1]) >= first))
+            first_seconds += max(reached)
+    return {"steps": done, "seconds": seconds, "first_rate": runs * first / first_seconds,
+            "peak_mb": _peak_children_mb()}
+
+
+def _reference_run(algorithm: str, steps: int, seed: int) -> dict:
+    os.environ.update(numerics.ENVIRONMENT)  # the reference runs pinned too, like the engine
+    import reference
     import torch
 
     torch.set_num_threads(1)
-    torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # its first use imports torch._dynamo
-
-
-def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def measure_project(algorithm: str, steps: int, seed: int, phase_steps: int) -> dict:
-    _prepare()
-    import importlib
-
-    import common
-
-    module = importlib.import_module(algorithm)
-    collect = 0.0
-    episodes = common.Run.episodes
-
-    def timed_episodes(run, policy):
-        nonlocal collect
-        source = episodes(run, policy)
-        while True:
-            start = time.perf_counter()
-            try:
-                episode = next(source)
-            except StopIteration:
-                return
-            collect += time.perf_counter() - start
-            yield episode
-
-    common.Run.episodes = timed_episodes  # DQN learns within episodes: its share is not measured
-    with tempfile.TemporaryDirectory() as results:
-        args = module.parser().parse_args(["--total-steps", str(steps), "--results-dir", results])
-        job = common.Job(algorithm, module.train, args, seed)
-        start = time.perf_counter()
-        status, error = common.execute(job, lambda: False, lambda steps, returns: None)
-        seconds = time.perf_counter() - start
-        assert status == "completed", error
-        rows = [line.split(",") for line in job.path(".csv").read_text().splitlines()[1:]]
-    done = int(rows[-1][1])
-    phase = next(r for r in rows if int(r[1]) >= phase_steps)  # wall_seconds is the last column
-    return {"steps": done, "seconds": seconds, "collect_s": collect or None, "episodes": len(rows),
-            "phase_steps": int(phase[1]), "phase_seconds": float(phase[-1]), "peak_mb": _peak_mb()}
-
-
-def measure_reference(algorithm: str, steps: int, seed: int) -> dict:
-    _prepare()
-    import reference
-
     start = time.perf_counter()
     out = reference.train(algorithm, steps, seed)
-    out.update(seconds=time.perf_counter() - start, peak_mb=_peak_mb())
+    out["seconds"] = time.perf_counter() - start
     return out
 
 
+def measure_reference(algorithm: str, steps: int, workers: int) -> dict:
+    """``workers`` reference runs in parallel, one per process."""
+    ctx = mp.get_context("spawn")
+    start = time.perf_counter()
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        outs = list(pool.map(_reference_run, [algorithm] * workers, [steps] * workers,
+                             range(42, 42 + workers)))
+    seconds = time.perf_counter() - start
+    return {"steps": sum(o["steps"] for o in outs), "seconds": seconds,
+            "first_rate": sum(o["steps"] for o in outs) / sum(o["seconds"] for o in outs),
+            "peak_mb": _peak_children_mb()}
+
+
 def in_fresh_process(fn, *args) -> dict:
+    """``fn(*args)`` in a new interpreter, so that each measurement's peak memory is its own."""
     with concurrent.futures.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
         return pool.submit(fn, *args).result()
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=200_000, help="steps of the project's loop")
-    parser.add_argument("--reference-steps", type=int, default=20_000, help="steps of the reference")
-    parser.add_argument("--seed", type=int, default=42)
+    parser.add_argument("--runs", type=int, default=10, help="runs of each engine measurement")
+    parser.add_argument("--steps", type=int, default=300_000, help="steps of each engine run")
+    parser.add_argument("--workers", type=int, default=2, help="processes (and cores) of every measurement")
+    parser.add_argument("--reference-steps", type=int, default=50_000, help="steps of each reference run")
     parser.add_argument("--algorithms", nargs="+", choices=SCRIPTS, default=SCRIPTS)
     parser.add_argument("--readme", type=Path, default=None,
                         help="also put the table into this file's <!-- benchmark --> block")
@@ -120,27 +116,34 @@ def main() -> None:
     if args.steps < args.reference_steps:
         parser.error("--steps must be at least --reference-steps")
 
-    lines = [f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}; one core, one "
-             f"torch thread; project {args.steps:,} steps, reference {args.reference_steps:,} steps.", "",
-             "| algorithm | project steps/s | reference steps/s | ratio | ratio, same first steps "
-             "| collecting (project / reference) | peak RSS MB (project / reference) |",
-             "| --- | ---: | ---: | ---: | ---: | --- | --- |"]
+    pinned = "pinned numerics" if numerics.requested() else "native numerics (PINNED_NUMERICS=0)"
+    lines = [f"{numerics.cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+             f"{pinned}; {args.workers} workers, one torch thread each; engine {args.runs} runs x "
+             f"{args.steps:,} steps, reference {args.workers} runs x {args.reference_steps:,} steps. "
+             "Steps/s per core, start-up included; first steps: each run's first "
+             f"{args.reference_steps:,}, the phase the reference ran.", "",
+             "| algorithm | engine | engine, first steps | K = 1 engine | reference | engine / reference, "
+             "first steps | engine / K = 1 | peak RSS MB (engine / K = 1 / reference) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     print("\n".join(lines), flush=True)
     for algorithm in args.algorithms:
-        ours = in_fresh_process(measure_project, algorithm, args.steps, args.seed, args.reference_steps)
-        ref = in_fresh_process(measure_reference, algorithm, args.reference_steps, args.seed)
-        ours_rate, ref_rate = ours["steps"] / ours["seconds"], ref["steps"] / ref["seconds"]
-        phase_rate = ours["phase_steps"] / ours["phase_seconds"]
-        share = "-" if ours["collect_s"] is None else f"{ours['collect_s'] / ours['seconds']:.0%}"
-        collect = f"{share} / {ref['collect_s'] / ref['seconds']:.0%}"
-        memory = f"{ours['peak_mb']:.0f} / {ref['peak_mb']:.0f}"
-        lines.append(f"| {algorithm} | {ours_rate:,.0f} | {ref_rate:,.0f} | {ours_rate / ref_rate:.1f}x "
-                     f"| {phase_rate / ref_rate:.1f}x | {collect} | {memory} |")
+        batched = in_fresh_process(measure_engine, algorithm, args.runs, args.steps, args.workers,
+                                   args.reference_steps, False)
+        alone = in_fresh_process(measure_engine, algorithm, args.runs, args.steps, args.workers,
+                                 args.reference_steps, True)
+        ref = in_fresh_process(measure_reference, algorithm, args.reference_steps, args.workers)
+        rate = {name: m["steps"] / m["seconds"] / args.workers
+                for name, m in (("batched", batched), ("alone", alone), ("ref", ref))}
+        lines.append(f"| {algorithm} | {rate['batched']:,.0f} | {batched['first_rate']:,.0f} "
+                     f"| {rate['alone']:,.0f} | {ref['first_rate']:,.0f} "
+                     f"| {batched['first_rate'] / ref['first_rate']:.1f}x "
+                     f"| {rate['batched'] / rate['alone']:.1f}x "
+                     f"| {batched['peak_mb']:.0f} / {alone['peak_mb']:.0f} / {ref['peak_mb']:.0f} |")
         print(lines[-1], flush=True)
     if args.readme is not None:
-        import common
+        from plot_results import replace_block
 
-        common.replace_block(args.readme, "benchmark", "\n".join(lines))
+        replace_block(args.readme, "benchmark", "\n".join(lines))
 
 
 if __name__ == "__main__":

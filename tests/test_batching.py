@@ -3,8 +3,9 @@
 These are the properties the batch engine relies on, checked on this torch build: the stacked
 networks start as each run's own nn.Linear layers would, the stacked Adam is torch's Adam run by run,
 and a run's update (forward, loss, backward, Adam) gives the same bits whatever the other runs in
-its batch, their number, its position and the padding of the others' episodes. A kernel whose
-slices depend on the batch fails here.
+its batch, their number, its position in it, and the power of two its episode is padded to (a round
+pads every episode to its longest one's). A kernel whose slices depend on the batch, or a reduction
+over time whose rounding depends on the padding, fails here.
 """
 
 import math
@@ -125,13 +126,49 @@ def test_a_runs_update_does_not_depend_on_its_batch(script):
     for size in (2, 3, 5, 8, 13):  # batches of several sizes, all runs in one group (padded to 512)
         together = update(script, seeds[:size], data[:size])
         assert all(same(together[r], alone[r]) for r in range(size)), size
-    for group in ([1, 2, 5], [0, 3]):  # a group that is part of its batch
+    for group in ([1, 2, 5], [0, 3], [4]):  # the runs of a round are a part of their batch
         together = update(script, seeds[:6], data[:6], members=group)
         assert all(same(t, alone[m]) for t, m in zip(together, group, strict=True))
-    # one length class, as the engine groups them: runs whose episodes pad to 256
-    group = [r for r, T in enumerate(lengths) if common.padded_length(T) == 256]
-    together = update(script, seeds, data, members=group)
-    assert all(same(t, alone[m]) for t, m in zip(together, group, strict=True))
+
+
+def pad_to(episodes: common.Episodes, P: int) -> common.Episodes:
+    """The same episodes padded further, to P steps."""
+    G, P0 = episodes.mask.shape
+    obs = torch.zeros(G, P + 1, episodes.observations.shape[-1])
+    actions, mask = torch.zeros(G, P, dtype=torch.int64), torch.zeros(G, P)
+    obs[:, : P0 + 1], actions[:, :P0], mask[:, :P0] = episodes.observations, episodes.actions, episodes.mask
+    return common.Episodes(episodes.members, episodes.runs, obs, actions, mask, episodes.rewards,
+                           episodes.terminated, episodes.args)
+
+
+@pytest.mark.parametrize("script", [reinforce, actor_critic, a2c, a2c_entropy])
+def test_a_runs_update_does_not_depend_on_how_far_its_episode_is_padded(script):
+    """Padded to its own power of two or to any longer one up to 2048, an episode gives the same
+    update: the time sums and the weight gradients' reductions over time add only exact zeros."""
+    for seed, T in enumerate([1, 9, 16, 17, 100, 129, 257, 333, 499, 500, 777, 1500]):
+        data = episode_data(seed, T)
+        init_args = SimpleNamespace(**{k: np.full(1, v) for k, v in ARGS.items()})
+        own = common.Episodes.of([0], 1, *zip(data, strict=True), init_args)
+        results = []
+        P = common.padded_length(T)
+        while P <= 2048:
+            results.append(update_on(script, seed, pad_to(own, P)))
+            P *= 2
+        assert all(torch.equal(x, y) for r in results[1:] for x, y in zip(r, results[0], strict=True)), T
+
+
+def update_on(script, seed: int, episodes: common.Episodes) -> list[torch.Tensor]:
+    """One update of a single run (seed) on these episodes: its logged losses and new parameters."""
+    init = generators([seed])
+    nets = [common.policy_network(4, 2, 128, init)]
+    if script is not reinforce:
+        nets.append(common.value_network(4, 128, init))
+    optimizer = common.Adam([p for n in nets for p in n.parameters()], lr=np.full(1, ARGS["lr"]))
+    out = script.losses(*nets, episodes)
+    (out[0] if script is reinforce else out[0] + out[1]).sum().backward()
+    optimizer.step([0])
+    logged = [o.detach()[0] if o.dim() == 1 else episodes.mean(o.detach())[0] for o in out]
+    return logged + [p[0].detach().clone() for n in nets for p in n.parameters()]
 
 
 def test_a_runs_dqn_update_does_not_depend_on_its_batch():

@@ -24,12 +24,11 @@ def test_each_runs_actions_follow_the_softmax_of_its_own_logits(tmp_path):
     logits = [[0.0, 1.0], [0.5, -0.5], [0.0, 0.0]]
     runs = make_runs(a2c, tmp_path, "--runs", "3", "--total-steps", "20000")
     counts = np.zeros((3, 2))
-    for sampled in runs.episodes(constant_policy(logits)):
-        for episodes in sampled.groups():
-            for g, r in enumerate(episodes.members):
-                T = int(episodes.lengths[g])
-                counts[r] += np.bincount(episodes.actions[g, :T].numpy(), minlength=2)
-            sampled.log(episodes, loss=torch.zeros(len(episodes.members)))
+    for episodes in runs.episodes(constant_policy(logits)):
+        for g, r in enumerate(episodes.members):
+            T = int(episodes.lengths[g])
+            counts[r] += np.bincount(episodes.actions[g, :T].numpy(), minlength=2)
+        runs.log(episodes.members, loss=torch.zeros(len(episodes.members)))
     for r, row in enumerate(logits):
         p = torch.softmax(torch.tensor(row), -1).numpy()
         n = counts[r].sum()
@@ -43,8 +42,7 @@ def test_the_time_limit_truncates_and_the_last_observation_is_the_state_after_it
         gym.register("CartPoleLimit5-v1", entry_point="gymnasium.envs.classic_control:CartPoleEnv",
                      max_episode_steps=5)
     runs = make_runs(a2c, tmp_path, "--env-id", "CartPoleLimit5-v1", "--runs", "2", "--total-steps", "50")
-    sampled = next(runs.episodes(constant_policy([[0.0, 0.0], [0.0, 0.0]])))
-    (episodes,) = sampled.groups()
+    episodes = next(runs.episodes(constant_policy([[0.0, 0.0], [0.0, 0.0]])))
     assert episodes.observations.shape == (2, 17, 4) and episodes.lengths.tolist() == [5.0, 5.0]
     assert episodes.terminated == [False, False]
     # the observation after the fifth step is kept, the padding after it is zero
@@ -55,7 +53,7 @@ def test_terminal_episodes_end_outside_the_bounds_and_the_first_reset_is_seeded(
     first = []
     for name in ("a", "b"):
         runs = make_runs(a2c, tmp_path / name, "--runs", "1", "--seed", "7", "--total-steps", "50")
-        (episodes,) = next(runs.episodes(constant_policy([[0.0, 3.0]]))).groups()  # mostly right: falls
+        episodes = next(runs.episodes(constant_policy([[0.0, 3.0]])))  # mostly right: it falls
         first.append(episodes.observations[0])
         T = int(episodes.lengths[0])
         x, _, theta, _ = episodes.observations[0, T].tolist()

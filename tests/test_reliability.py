@@ -132,11 +132,10 @@ def test_a_nan_in_one_run_fails_it_alone_and_the_others_go_on(tmp_path):
 
 def crashing_train(runs: engine.Runs) -> None:
     policy = common.policy_network(runs.obs_dim, runs.n_actions, 8, runs.init_generators())
-    for sampled in runs.episodes(policy):
+    for episodes in runs.episodes(policy):
         if runs.episode[0] == 3:
             raise RuntimeError("boom")
-        for episodes in sampled.groups():
-            sampled.log(episodes, loss=torch.zeros(len(episodes.members)))
+        runs.log(episodes.members, loss=torch.zeros(len(episodes.members)))
 
 
 def test_a_crash_leaves_every_run_of_the_batch_failed_with_the_error_and_the_csv(tmp_path):

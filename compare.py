@@ -1,0 +1,139 @@
+"""A verdict on a reproduction: are its runs the committed ones, row for row, and if not, do their
+final returns agree?
+
+    python compare.py reproduced results            # reproduced/<env-id>/<method>/ against results/...
+    python reproduce.py --results-dir reproduced    # ends with this table (--compare results)
+
+For each method folder found in both: "identical" when every committed run has a reproduced run of
+the same seed with the same rows (but for wall_seconds); otherwise the final returns (each run's
+mean over its last 100 episodes) of the two sets of runs, with 95% bootstrap intervals, and Welch's
+two-sample t-test of equal means: "agrees" when it does not reject them at the 5% level, "differs"
+when it does. With the report's 5 runs a side, the test detects reliably only large differences:
+the table's note says how large.
+"""
+
+from __future__ import annotations
+
+import numerics  # noqa: F401  (first: the same NumPy code paths as the runs)
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+import plot_results as pr
+
+ALPHA, POWER = 0.05, 0.8
+
+
+@dataclass
+class Verdict:
+    method: str
+    runs: tuple[int, int]  # completed runs: reproduced, committed
+    identical: bool
+    reproduced: tuple[float, float, float]  # final return: mean, 95% CI low, high
+    committed: tuple[float, float, float]
+    p_value: float
+    verdict: str  # identical, agrees, differs
+
+
+def rows(path: Path) -> list[list[str]]:
+    """A run's CSV rows without the wall_seconds column (the only field that may differ)."""
+    lines = [line.split(",") for line in pr.read_csv_text(path).splitlines()]
+    keep = [i for i, name in enumerate(lines[0]) if name != "wall_seconds"]
+    return [[line[i] for i in keep] for line in lines]
+
+
+def welch_p_value(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided p-value of Welch's t-test of equal means; 1 or 0 when both samples are constant."""
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return 1.0 if a[0] == b[0] else 0.0
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def detectable_difference(n: int, alpha: float = ALPHA, power: float = POWER) -> float:
+    """The difference of means, in standard deviations of one run's final return, that a two-sided
+    t-test with ``n`` runs a side detects with probability ``power`` at level ``alpha``
+    (equal variances; the noncentral t distribution)."""
+    df, scale = 2 * n - 2, np.sqrt(n / 2)
+    critical = stats.t.ppf(1 - alpha / 2, df)
+
+    def shortfall(d: float) -> float:
+        nc = d * scale
+        return stats.nct.sf(critical, df, nc) + stats.nct.cdf(-critical, df, nc) - power
+
+    from scipy.optimize import brentq
+
+    return float(brentq(shortfall, 0.01, 20))
+
+
+def compare_method(reproduced: pr.AlgorithmRuns, committed: pr.AlgorithmRuns) -> Verdict:
+    mine = {r.path.name.split(".")[0]: r for r in reproduced.runs}
+    identical = bool(committed.runs) and all(
+        r.path.name.split(".")[0] in mine and rows(mine[r.path.name.split(".")[0]].path) == rows(r.path)
+        for r in committed.runs)
+    a, b = pr.final_returns(reproduced), pr.final_returns(committed)
+    nan3 = (float("nan"),) * 3
+    ci = {name: tuple(float(v) for v in pr.mean_and_ci(x)) if len(x) else nan3
+          for name, x in (("a", a), ("b", b))}
+    if identical:
+        p, verdict = 1.0, "identical"
+    elif len(a) < 2 or len(b) < 2:
+        p, verdict = float("nan"), "too few runs"
+    else:
+        p = welch_p_value(a, b)
+        verdict = "agrees" if p >= ALPHA else "differs"
+    return Verdict(committed.name, (len(a), len(b)), identical, ci["a"], ci["b"], p, verdict)
+
+
+def compare(reproduced_dir: Path, committed_dir: Path, env_id: str) -> list[Verdict]:
+    """A verdict for every method folder (or sweep setting) under both ``<dir>/<env_id>``."""
+    mine, theirs = reproduced_dir / env_id, committed_dir / env_id
+    found = {p.name for p in mine.glob("*") if p.is_dir()} & {p.name for p in theirs.glob("*") if p.is_dir()}
+    order = list(pr.ALGORITHMS)
+    names = sorted(found - {"figures"}, key=lambda n: (order.index(n) if n in order else len(order), n))
+    if not names:
+        raise pr.ResultsError(f"no method has runs under both {mine} and {theirs}")
+    return [compare_method(pr.load_algorithm(reproduced_dir / env_id / n),
+                           pr.load_algorithm(committed_dir / env_id / n)) for n in names]
+
+
+def table(verdicts: list[Verdict]) -> str:
+    n = min(min(v.runs) for v in verdicts)
+    lines = ["| method | runs (reproduced / committed) | rows | final return, reproduced [95% CI] "
+             "| final return, committed [95% CI] | Welch's t-test p | verdict |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for v in verdicts:
+        p = "-" if np.isnan(v.p_value) else f"{v.p_value:.3f}"
+        lines.append(f"| {pr.label(v.method)} | {v.runs[0]} / {v.runs[1]} | "
+                     f"{'identical' if v.identical else 'differ'} | {pr.fmt_ci(v.reproduced)} | "
+                     f"{pr.fmt_ci(v.committed)} | {p} | {v.verdict} |")
+    if n >= 2:
+        lines += ["", f"Welch's test at the {ALPHA:.0%} level, with {n} runs a side, detects a difference "
+                      f"of the mean final returns {POWER:.0%} of the time when it is "
+                      f"{detectable_difference(n):.1f} standard deviations of one run's final return; "
+                      "smaller ones mostly pass as agreeing."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="compare.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("reproduced", type=Path, help="the results folder of the reproduction")
+    parser.add_argument("committed", type=Path, help="the results folder to compare with (results)")
+    parser.add_argument("--env-id", default="CartPole-v1", help="environment whose runs to compare")
+    args = parser.parse_args(argv)
+    try:
+        verdicts = compare(args.reproduced, args.committed, args.env_id)
+    except pr.ResultsError as exc:
+        print(f"compare.py: error: {exc}", file=sys.stderr)
+        return 1
+    print(table(verdicts))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
