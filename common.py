@@ -152,21 +152,30 @@ class Adam:
         self.steps[runs] += 1
         # per run, in Python floats as torch computes them
         step_size = [-float(self.lr[r]) / (1 - beta1 ** float(self.steps[r])) for r in runs]
-        bias_correction2_sqrt = [(1 - beta2 ** float(self.steps[r])) ** 0.5 for r in runs]
+        correction = [(1 - beta2 ** float(self.steps[r])) ** 0.5 for r in runs]
         every_run = len(runs) == len(self.steps)
         index = torch.from_numpy(runs)
-        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
-            shape = (len(runs),) + (1,) * (p.dim() - 1)
-            size = torch.tensor(step_size, dtype=p.dtype).view(shape)
-            correction = torch.tensor(bias_correction2_sqrt, dtype=p.dtype).view(shape)
-            grad = p.grad if every_run else p.grad.index_select(0, index)
-            m_r, v_r, p_r = (m, v, p) if every_run else (t.index_select(0, index) for t in (m, v, p))
-            m_r.lerp_(grad, 1 - beta1)
-            v_r.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-            denom = (v_r.sqrt() / correction).add_(self.eps)
-            p_r.add_(m_r.mul(size).div_(denom))  # p + (-step_size * m) / denom, as addcdiv_ rounds it
-            if not every_run:
-                for whole, part in ((m, m_r), (v, v_r), (p, p_r)):
+        tensors = [self.params, self.exp_avg, self.exp_avg_sq, [p.grad for p in self.params]]
+        params, m, v, grads = tensors if every_run else [[t.index_select(0, index) for t in ts]
+                                                         for ts in tensors]
+        # one call per operation for all parameters; each a loop of the usual kernel on the CPU
+        torch._foreach_lerp_(m, grads, 1 - beta1)
+        torch._foreach_mul_(v, beta2)
+        torch._foreach_addcmul_(v, grads, grads, value=1 - beta2)
+        denom = torch._foreach_sqrt(v)
+        if len(set(step_size)) == 1 and len(set(correction)) == 1:  # the same for every run
+            size, scale = step_size[0], correction[0]
+        else:  # each run's own, broadcast over its slice
+            size, scale = ([torch.tensor(x, dtype=p.dtype).view((len(runs),) + (1,) * (p.dim() - 1))
+                            for p in params] for x in (step_size, correction))
+        torch._foreach_div_(denom, scale)
+        torch._foreach_add_(denom, self.eps)
+        update = torch._foreach_mul(m, size)
+        torch._foreach_div_(update, denom)
+        torch._foreach_add_(params, update)  # p + (-step_size * m) / denom, as addcdiv_ rounds it
+        if not every_run:
+            for wholes, parts in zip(tensors[:3], (params, m, v), strict=True):
+                for whole, part in zip(wholes, parts, strict=True):
                     whole.index_copy_(0, index, part)
 
     def run_state(self, run: int) -> dict:

@@ -34,29 +34,27 @@ Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tens
 
 
 class ReplayBuffer:
-    """Each run's last ``capacity[r]`` transitions ``(s, a, r, s', terminated)``, in one ring of
-    NumPy arrays per run."""
-
-    FIELDS = ("obs", "actions", "rewards", "next_obs", "terminated")  # the arrays, in a Batch's order
+    """Each run's last ``capacity[r]`` transitions ``(s, a, r, s', terminated)``, in one ring per run:
+    a row of ``s``, ``a``, ``r``, ``s'`` and ``terminated`` (1.0 where ``s'`` is terminal), float32."""
 
     def __init__(self, capacity: np.ndarray, obs_dim: int) -> None:
         self.capacity = np.asarray(capacity, dtype=np.int64)
         runs, longest = len(self.capacity), int(self.capacity.max())
         self.size, self.next = np.zeros(runs, dtype=np.int64), np.zeros(runs, dtype=np.int64)
-        self.obs = np.zeros((runs, longest, obs_dim), dtype=np.float32)
-        self.actions = np.zeros((runs, longest), dtype=np.int64)
-        self.rewards = np.zeros((runs, longest), dtype=np.float32)
-        self.next_obs = np.zeros((runs, longest, obs_dim), dtype=np.float32)
-        self.terminated = np.zeros((runs, longest), dtype=np.float32)
+        self.obs_dim = obs_dim
+        self.data = np.zeros((runs, longest, 2 * obs_dim + 3), dtype=np.float32)
 
     def add(self, runs: np.ndarray, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
             next_obs: np.ndarray, terminated: np.ndarray) -> None:
         """Store one transition of each of ``runs`` (rows of the ``(R, ...)`` arrays), over its ring's
         oldest once the ring is full."""
         i = self.next[runs]
-        self.obs[runs, i], self.next_obs[runs, i] = obs[runs], next_obs[runs]
-        self.actions[runs, i], self.rewards[runs, i] = actions[runs], rewards[runs]
-        self.terminated[runs, i] = terminated[runs]
+        rows = np.concatenate([obs[runs], actions[runs, None], rewards[runs, None], next_obs[runs],
+                               terminated[runs, None]], axis=1)
+        if len(runs) == len(self.next) and (i == i[0]).all():  # every run, at the same place in its ring
+            self.data[:, int(i[0])] = rows
+        else:
+            self.data[runs, i] = rows
         self.next[runs] = (i + 1) % self.capacity[runs]
         self.size[runs] = np.minimum(self.size[runs] + 1, self.capacity[runs])
 
@@ -72,18 +70,20 @@ class ReplayBuffer:
     def _batch(self, runs: np.ndarray, index: np.ndarray) -> Batch:
         """Tensors ``obs (G, B, obs_dim)``, ``actions (G, B)``, ``rewards (G, B)``,
         ``next_obs (G, B, obs_dim)``, ``terminated (G, B)`` (1.0 where s' is terminal)."""
-        rows = np.asarray(runs)[:, None]
-        return tuple(torch.from_numpy(getattr(self, name)[rows, index]) for name in self.FIELDS)
+        d, (G, B) = self.obs_dim, index.shape
+        flat = self.data.reshape(-1, self.data.shape[-1])
+        rows = np.take(flat, (np.asarray(runs)[:, None] * self.data.shape[1] + index).ravel(), axis=0)
+        rows = torch.from_numpy(rows.reshape(G, B, -1))
+        return (rows[..., :d], rows[..., d].long(), rows[..., d + 1], rows[..., d + 2: 2 * d + 2],
+                rows[..., -1])
 
     def run_state(self, run: int) -> dict:
-        size = int(self.capacity[run])
         return {"size": int(self.size[run]), "next": int(self.next[run]),
-                **{name: torch.from_numpy(getattr(self, name)[run, :size].copy()) for name in self.FIELDS}}
+                "data": torch.from_numpy(self.data[run, : self.capacity[run]].copy())}
 
     def load_run_state(self, run: int, state: dict) -> None:
         self.size[run], self.next[run] = state["size"], state["next"]
-        for name in self.FIELDS:
-            getattr(self, name)[run, : len(state[name])] = state[name].numpy()
+        self.data[run, : len(state["data"])] = state["data"].numpy()
 
 
 def td_targets(rewards: torch.Tensor, next_q: torch.Tensor, terminated: torch.Tensor,
@@ -145,7 +145,8 @@ def train(runs: engine.Runs) -> None:
         buffer.add(stepped, obs, actions, rewards, next_obs, terminated)
 
         # Learn: one gradient step on a minibatch for each run at one of its --train-freq steps.
-        learning = runs.stepped & (steps > args.learning_starts) & (steps % args.train_freq == 0)
+        started = runs.stepped & (steps > args.learning_starts)
+        learning = started & (steps % args.train_freq == 0)
         learners = np.flatnonzero(learning)
         if len(learners):
             if replay:
@@ -161,9 +162,7 @@ def train(runs: engine.Runs) -> None:
             updates[learners] += 1
 
         # Refresh the target networks with a copy of Q_theta.
-        refresh = np.where(args.target_network,
-                           runs.stepped & (steps > args.learning_starts) & (steps % args.target_update == 0),
-                           learning)
+        refresh = np.where(args.target_network, started & (steps % args.target_update == 0), learning)
         if refresh.any():
             target_network.copy_runs(q_network, np.flatnonzero(refresh))
 

@@ -33,6 +33,7 @@ from types import SimpleNamespace
 import gymnasium as gym
 import numpy as np
 import torch
+from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 from torch import nn
 
 from common import Episodes
@@ -40,6 +41,7 @@ from planning import RUN_FLAGS, Job
 from runfiles import RunRecord, now
 
 NOISE_BLOCK = 128  # Gumbel noise for the actions is drawn this many steps at a time
+VECTOR_RUNS = 6  # from this many runs on, step-wise CartPole runs step in gymnasium's vector env
 Report = Callable[[int, list[float]], None]  # (steps, finished episodes' returns) for the progress bar
 OnEnd = Callable[[int, str, "str | None"], None]  # (job index, status, error) when a run ends
 
@@ -84,11 +86,13 @@ class Runs:
             if c is not None:
                 self.episode[k], self.env_steps[k] = c["episode"], c["env_steps"]
         self._tracked: dict[str, object] = {}
+        self._checked_version: list[int] | None = None  # the parameters' versions when last checked
         self._stopped = False
         self._obs = np.zeros((self.size, self.obs_dim), dtype=np.float32)  # each run's current observation
         self._return = np.zeros(self.size)  # of each run's current episode
         self._length = np.zeros(self.size, dtype=np.int64)
         self._metrics: dict[int, dict] = {}  # the logged metrics of episodes that just ended
+        self._vector: CartPoleVectorEnv | None = None  # step-wise CartPole runs, in one vector env
         self.in_episode = np.zeros(self.size, dtype=bool)  # step-wise stepping: whose episode runs
         self.stepped = np.zeros(self.size, dtype=bool)  # ... and who took the last step
         self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
@@ -134,8 +138,19 @@ class Runs:
             self._end_episodes(runs)
 
     def first_observations(self) -> np.ndarray:
-        """Start every running run's first episode; returns each run's observation ``(R, obs_dim)``."""
+        """Start every running run's first episode; returns each run's observation ``(R, obs_dim)``.
+
+        CartPole runs then step together in gymnasium's ``CartPoleVectorEnv`` (one sub-environment
+        per run: one call for all runs instead of one per run) when there are ``VECTOR_RUNS`` or more.
+        It computes CartPole's steps as ``CartPoleEnv`` does, to the bit; each run's resets still come
+        from its own environment, whose state is copied in, so the rows are the same either way."""
         self._require_tracked()
+        spec = self.envs[0].spec
+        if self.size >= VECTOR_RUNS and spec is not None and spec.vector_entry_point is not None:
+            vector = gym.make_vec(spec.id, num_envs=self.size, vectorization_mode="vector_entry_point")
+            if isinstance(vector, CartPoleVectorEnv):
+                vector.reset(seed=0)  # allocates its state arrays; each run's own reset goes in them
+                self._vector = vector
         for k in self._runs_to_continue():
             self._start_episode(k)
         return self._obs.copy()
@@ -148,13 +163,19 @@ class Runs:
         rewards = np.zeros(self.size)
         terminated, truncated = np.zeros(self.size, dtype=bool), np.zeros(self.size, dtype=bool)
         self.stepped = self.in_episode.copy()
-        for k in np.flatnonzero(self.stepped).tolist():
-            obs, reward, terminated[k], truncated[k], _ = self.envs[k].step(int(actions[k]))
-            next_obs[k], rewards[k] = obs, reward
-            self.env_steps[k] += 1
-            self._return[k] += reward
-            self._length[k] += 1
-        self._obs = next_obs.copy()
+        stepping = np.flatnonzero(self.stepped)
+        if self._vector is not None:
+            obs, reward, term, trunc, _ = self._vector.step(np.asarray(actions, dtype=np.int64))
+            self._vector.prev_done[:] = False  # no autoreset: a run's resets come from its own env
+            next_obs[stepping], rewards[stepping] = obs[stepping], reward[stepping]
+            terminated[stepping], truncated[stepping] = term[stepping], trunc[stepping]
+        else:
+            for k, action in zip(stepping.tolist(), actions[stepping].tolist(), strict=True):
+                next_obs[k], rewards[k], terminated[k], truncated[k], _ = self.envs[k].step(action)
+        self.env_steps[stepping] += 1
+        self._length[stepping] += 1
+        self._return[stepping] += rewards[stepping]
+        self._obs = next_obs  # the caller keeps it as is; next_episodes only writes the rows it resets
         return next_obs, rewards, terminated, truncated
 
     def log(self, runs: list[int] | np.ndarray, **metrics) -> None:
@@ -171,15 +192,16 @@ class Runs:
         each of those runs that goes on. Returns each run's current observation ``(R, obs_dim)``."""
         ended = sorted(self._metrics)
         if not ended:
-            return self._obs.copy()
+            return self._obs
         self.in_episode[ended] = False
         self._end_episodes(ended)
         if self._should_stop():
             self._stopped = True
+        self._obs = self._obs.copy()  # the caller's copy holds the episodes' last observations
         for k in ended:
             if self.status[k] == "running" and not self._stopped:
                 self._start_episode(k)
-        return self._obs.copy()
+        return self._obs
 
     # -- lifecycle, driven by execute() ---------------------------------------------------------
     def start(self) -> None:
@@ -208,7 +230,7 @@ class Runs:
             else:
                 self._end(k, "failed", "the training loop ended before the run's --total-steps")
         self._flush_report()
-        for env in self.envs:
+        for env in self.envs + ([self._vector] if self._vector is not None else []):
             env.close()
 
     # -- internals --------------------------------------------------------------------------------
@@ -235,6 +257,9 @@ class Runs:
 
     def _start_episode(self, run: int) -> None:
         self._obs[run] = self._reset(run)
+        if self._vector is not None:
+            self._vector.state[:, run] = self.envs[run].unwrapped.state
+            self._vector.steps[run] = 0
         self.episode[run] += 1
         self._return[run], self._length[run] = 0.0, 0
         self.in_episode[run] = True
@@ -302,21 +327,25 @@ class Runs:
                 continue
             self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
                                 int(self._length[k]), metrics, self.wall_seconds(k))
-            self.records[k].flush()
             self._progress(k, float(self._return[k]))
-            if self.env_steps[k] >= self.args.total_steps[k]:
-                self._end(k, "completed", None)
+        for k in runs:  # the rows on disk before a run completes or the next episode starts
+            if self.status[k] == "running":
+                self.records[k].flush()
+                if self.env_steps[k] >= self.args.total_steps[k]:
+                    self._end(k, "completed", None)
         if time.monotonic() - self._last_report > 0.2:
             self._flush_report()
 
     def _finite_parameters(self) -> np.ndarray:
-        """Per run: are all its network parameters finite? ``(R,)`` bool."""
-        finite = torch.ones(self.size, dtype=torch.bool)
-        for obj in self._tracked.values():
-            if isinstance(obj, nn.Module):
-                for p in obj.parameters():
-                    finite &= torch.isfinite(p.detach()).flatten(1).all(1)
-        return finite.numpy()
+        """Per run: are all its network parameters finite? ``(R,)`` bool. Checked again only after
+        the parameters changed (their in-place version counters say so)."""
+        params = [p for obj in self._tracked.values() if isinstance(obj, nn.Module) for p in obj.parameters()]
+        version = [p._version for p in params]
+        if version != self._checked_version:
+            self._checked_version = version
+            flat = torch.cat([p.detach().flatten(1) for p in params] or [torch.zeros(self.size, 0)], 1)
+            self._finite = torch.isfinite(flat).all(1).numpy()
+        return self._finite
 
     def _progress(self, run: int, episode_return: float) -> None:
         steps = min(int(self.env_steps[run]), int(self.args.total_steps[run]))

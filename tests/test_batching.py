@@ -63,9 +63,9 @@ def test_numpy_outputs_of_a_run_do_not_depend_on_the_batch():
         assert np.array_equal(together[r], alone[0])
 
 
-def test_adam_is_torch_adam_run_by_run_bit_for_bit():
-    """Three runs with their own learning rates; run 1 sits out two of the five steps."""
-    lrs = [1e-3, 5e-4, 2e-2]
+@pytest.mark.parametrize("lrs", [[1e-3, 5e-4, 2e-2], [1e-3, 1e-3, 1e-3]])
+def test_adam_is_torch_adam_run_by_run_bit_for_bit(lrs):
+    """Three runs with their own (or the same) learning rates; run 1 sits out two of five steps."""
     rng = torch.Generator().manual_seed(0)
     stacked = nn.Parameter(torch.randn(3, 5, 4, generator=rng))
     alone = [nn.Parameter(stacked[r].detach().clone()) for r in range(3)]

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from helpers import read_json, read_rows, run_in_process
+from helpers import read_json, read_rows, run_in_process, without_wall_time
 
 import common
 import dqn
@@ -79,7 +79,8 @@ def filled_buffer(capacity: int, n: int) -> dqn.ReplayBuffer:
 def test_replay_buffer_keeps_the_last_capacity_transitions():
     buffer = filled_buffer(capacity=3, n=5)  # 0 1 2 3 4: 0 and 1 overwritten by 3 and 4
     assert buffer.size.tolist() == [3]
-    assert sorted(buffer.rewards[0].tolist()) == [2.0, 3.0, 4.0]
+    stored = buffer.sample(np.array([0]), 100, [np.random.default_rng(0)])[2]
+    assert stored.unique().tolist() == [2.0, 3.0, 4.0]
     obs, actions, rewards, next_obs, terminated = buffer.newest(np.array([0]), 3)
     assert rewards.tolist() == [[2.0, 3.0, 4.0]]  # oldest first, across the wrap-around
     assert obs[0, :, 0].tolist() == [2.0, 3.0, 4.0] and next_obs[0, :, 0].tolist() == [3.0, 4.0, 5.0]
@@ -236,3 +237,23 @@ def test_dqn_with_replay_and_target_network_learns_clearly_above_random(tmp_path
     assert status == 0
     returns = [float(r["return"]) for r in read_rows(tmp_path / "CartPole-v1/dqn_replay_target/seed_42.csv")]
     assert np.mean(returns[-20:]) > 100
+
+
+def test_cartpole_runs_give_the_same_rows_in_the_vector_env(tmp_path, monkeypatch):
+    """From engine.VECTOR_RUNS runs on, CartPole runs step in gymnasium's CartPoleVectorEnv: the
+    rows are those of each run stepping its own CartPoleEnv."""
+    vector_steps = []
+    original = engine.CartPoleVectorEnv.step
+    monkeypatch.setattr(engine.CartPoleVectorEnv, "step",
+                        lambda self, actions: vector_steps.append(1) or original(self, actions))
+    flags = ["--total-steps", "3000", "--learning-starts", "500", "--train-freq", "4", "--runs", "3",
+             "--quiet", "--workers", "1"]
+    for where, threshold in (("vector", 1), ("own", 100)):
+        monkeypatch.setattr(engine, "VECTOR_RUNS", threshold)
+        vector_steps.clear()
+        assert run_in_process(dqn, *flags, "--results-dir", str(tmp_path / where)) == 0
+        assert (len(vector_steps) >= 3000) == (where == "vector")
+    for seed in (42, 43, 44):
+        rows = [without_wall_time(read_rows(tmp_path / where / "CartPole-v1" / "dqn_replay_target"
+                                            / f"seed_{seed}.csv")) for where in ("vector", "own")]
+        assert rows[0] == rows[1]
