@@ -46,10 +46,6 @@ Report = Callable[[int, list[float]], None]  # (steps, finished episodes' return
 OnEnd = Callable[[int, str, "str | None"], None]  # (job index, status, error) when a run ends
 
 
-class NumericalError(Exception):
-    """A loss or a parameter became NaN or infinite."""
-
-
 def versions() -> dict:
     return {"python": platform.python_version(), "torch": torch.__version__,
             "gymnasium": gym.__version__, "numpy": np.__version__, "platform": platform.platform()}

@@ -18,9 +18,12 @@ A reproduction elsewhere than results/ ends with a verdict per method against th
 (compare.py): identical rows, or final returns that agree statistically, or that differ.
 """
 
-import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
+import numerics  # first: pins torch's and NumPy's code paths before they load
 
+import datetime as dt
+import json
 import sys
+import time
 from pathlib import Path
 
 import a2c
@@ -31,6 +34,7 @@ import compare
 import dqn
 import plot_results
 import reinforce
+import runfiles
 import sweep
 import workers
 
@@ -95,15 +99,50 @@ def main() -> None:
     root = Path(__file__).resolve().parent
     in_repo = args.results_dir.resolve() == root / "results"
     readme = ["--readme", str(root / "README.md")] if in_repo else []
+    started, clock = runfiles.now(), time.monotonic()
     status = workers.launch(jobs, args, parser)
     if status == 0:
+        report_time("reproduce-time", timing(jobs, started, time.monotonic() - clock, args.workers), in_repo)
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     if status == 0 and args.ablations:
+        started, clock = runfiles.now(), time.monotonic()
         status = run_ablations(args, flags, readme)
+        if status == 0:
+            took = minutes(time.monotonic() - clock)
+            report_time("ablations-time", f"{numerics.cpu_model()}, {args.workers} workers: the "
+                        f"{len(ABLATIONS)} sweeps trained and were drawn in {took}.", in_repo)
     against = args.compare or (None if in_repo else root / "results")
     if status == 0 and against is not None:
         status = verdicts(args, against)
     sys.exit(status)
+
+
+def minutes(seconds: float) -> str:
+    return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
+
+
+def timing(jobs: list, started: str, seconds: float, n_workers: int) -> str:
+    """How long this command's training took, and when its policy-gradient and its DQN runs were
+    done (their JSONs' end times), as one line."""
+    start = dt.datetime.fromisoformat(started)
+    done: dict[str, list[float]] = {"policy-gradient": [], "DQN": []}
+    for job in jobs:
+        info = json.loads(job.files.json.read_text())
+        if dt.datetime.fromisoformat(info["start_time"]) >= start:  # trained by this command
+            group = "DQN" if job.script == "dqn.py" else "policy-gradient"
+            done[group].append((dt.datetime.fromisoformat(info["end_time"]) - start).total_seconds())
+    trained = sum(map(len, done.values()))
+    line = (f"{numerics.cpu_model()}, {n_workers} workers: {trained} of {len(jobs)} runs trained now, in "
+            f"{minutes(seconds)}")
+    parts = [f"the {len(t)} {name} runs were done after {minutes(max(t))}" for name, t in done.items() if t]
+    return line + ("; " + ", ".join(parts) if parts else "") + "."
+
+
+def report_time(block: str, line: str, in_repo: bool) -> None:
+    """Print the timing line; in this project's results/, also into the README's block."""
+    print(line, file=sys.stderr)
+    if in_repo:
+        plot_results.replace_block(Path(__file__).resolve().parent / "README.md", block, line)
 
 
 def verdicts(args, against: Path) -> int:

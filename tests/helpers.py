@@ -2,6 +2,7 @@
 reading what they write."""
 
 import csv
+import gzip
 import json
 import subprocess
 import sys
@@ -17,6 +18,12 @@ def run_script(script: str, *args: str, timeout: float = 240, env: dict | None =
                ) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(ROOT / script), *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout, env=env)
+
+
+def run_python(code: str, env: dict | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
+    """``python -c code`` in the project's folder."""
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
 
 
 def run_in_process(script, *flags: str) -> int:
@@ -47,3 +54,23 @@ def without_wall_time(rows: list[dict]) -> list[dict]:
 
 def read_json(path: Path) -> dict:
     return json.loads(path.read_text())
+
+
+def write_run(root, algorithm, seed, returns, total_steps, status="completed", gz=False):
+    """A run in the scripts' format; CartPole-like: each episode's length equals its return."""
+    folder = root / "CartPole-v1" / algorithm
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = ["episode,env_steps,return,length,policy_loss,wall_seconds"]
+    steps = 0
+    for i, r in enumerate(returns, start=1):
+        steps += int(r)
+        lines.append(f"{i},{steps},{r},{int(r)},0.5,{i * 0.01:.3f}")
+    text = "\n".join(lines) + "\n"
+    if gz:
+        with gzip.open(folder / f"seed_{seed}.csv.gz", "wt") as f:
+            f.write(text)
+    else:
+        (folder / f"seed_{seed}.csv").write_text(text)
+    info = {"status": status, "config": {"total_steps": total_steps}, "env_steps": steps}
+    (folder / f"seed_{seed}.json").write_text(json.dumps(info))
+    return folder

@@ -1,34 +1,13 @@
 """plot_results on synthetic runs whose statistics are known by construction, and end to end."""
 
 import csv
-import gzip
 import json
 
 import numpy as np
 import pytest
-from helpers import run_script
+from helpers import run_script, write_run
 
 import plot_results as pr
-
-
-def write_run(root, algorithm, seed, returns, total_steps, status="completed", gz=False):
-    """A run in the scripts' format; CartPole-like: each episode's length equals its return."""
-    folder = root / "CartPole-v1" / algorithm
-    folder.mkdir(parents=True, exist_ok=True)
-    lines = ["episode,env_steps,return,length,policy_loss,wall_seconds"]
-    steps = 0
-    for i, r in enumerate(returns, start=1):
-        steps += int(r)
-        lines.append(f"{i},{steps},{r},{int(r)},0.5,{i * 0.01:.3f}")
-    text = "\n".join(lines) + "\n"
-    if gz:
-        with gzip.open(folder / f"seed_{seed}.csv.gz", "wt") as f:
-            f.write(text)
-    else:
-        (folder / f"seed_{seed}.csv").write_text(text)
-    info = {"status": status, "config": {"total_steps": total_steps}, "env_steps": steps}
-    (folder / f"seed_{seed}.json").write_text(json.dumps(info))
-    return folder
 
 
 def test_smooth_is_a_trailing_mean():

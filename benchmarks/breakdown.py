@@ -1,0 +1,113 @@
+"""Where the time goes: one batch of runs of A2C and one of DQN, timed phase by phase.
+
+    python benchmarks/breakdown.py [--runs 5] [--a2c-steps 300000] [--dqn-steps 200000] [--readme README.md]
+
+Each batch trains in this process (one core, one torch thread) with the engine's own code; timers
+wrap the engine's and the script's phases. Printed per algorithm: seconds and share of each phase,
+and its cost per environment step in microseconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numerics  # noqa: E402  (first of the project's modules: pins the numerics)
+
+import torch  # noqa: E402
+
+import a2c  # noqa: E402
+import cli  # noqa: E402
+import common  # noqa: E402
+import dqn  # noqa: E402
+import engine  # noqa: E402
+
+
+def timed(owner, name: str, phase: str, totals: collections.Counter) -> None:
+    """Wrap ``owner.name`` so that its time adds to ``totals[phase]``."""
+    original = getattr(owner, name)
+
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            totals[phase] += time.perf_counter() - start
+
+    setattr(owner, name, wrapper)
+
+
+PHASES = {
+    "a2c": [(engine.Runs, "_collect", "collecting episodes (environments, NumPy forward, noise)"),
+            (a2c, "losses", "losses (forward passes, targets)"),
+            (torch.Tensor, "backward", "backward"),
+            (common.Adam, "step", "Adam"),
+            (engine.Runs, "_end_episodes", "checks and rows")],
+    "dqn": [(engine.Runs, "step", "environment steps"),
+            (common.StackedMLP, "outputs", "acting: NumPy forward"),
+            (dqn.ReplayBuffer, "add", "replay: storing"),
+            (dqn.ReplayBuffer, "sample", "replay: sampling"),
+            (dqn, "q_loss", "TD loss (forward passes)"),
+            (torch.Tensor, "backward", "backward"),
+            (common.Adam, "step", "Adam"),
+            (engine.Runs, "next_episodes", "episode ends: checks, rows, resets")],
+}
+
+
+def breakdown(algorithm: str, runs: int, steps: int) -> tuple[list[tuple[str, float]], float, int]:
+    totals: collections.Counter = collections.Counter()
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in PHASES[algorithm]]
+    for owner, name, phase in PHASES[algorithm]:
+        timed(owner, name, phase, totals)
+    module = {"a2c": a2c, "dqn": dqn}[algorithm]
+    try:
+        with tempfile.TemporaryDirectory() as results:
+            start = time.perf_counter()
+            flags = ["--total-steps", str(steps), "--runs", str(runs), "--workers", "1", "--quiet",
+                     "--results-dir", results]
+            status = cli.run(module.train, module.parser(), flags)
+            total = time.perf_counter() - start
+            assert status == 0
+    finally:
+        for owner, name, original in originals:
+            setattr(owner, name, original)
+    phases = [(phase, totals[phase]) for _, _, phase in PHASES[algorithm]]
+    return [*phases, ("the rest (the loops, bookkeeping)", total - sum(totals.values()))], total, runs * steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=5, help="runs in each batch")
+    parser.add_argument("--a2c-steps", type=int, default=300_000, help="steps of each A2C run")
+    parser.add_argument("--dqn-steps", type=int, default=200_000, help="steps of each DQN run")
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also put the tables into this file's <!-- breakdown --> block")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    pinned = "pinned numerics" if numerics.requested() else "native numerics"
+    lines = [f"{numerics.cpu_model()}, one core, {pinned}; one batch of {args.runs} runs per algorithm.", ""]
+    for algorithm, steps in (("a2c", args.a2c_steps), ("dqn", args.dqn_steps)):
+        phases, total, env_steps = breakdown(algorithm, args.runs, steps)
+        lines += [f"{algorithm}, {args.runs} runs x {steps:,} steps: {total:.1f} s, "
+                  f"{env_steps / total:,.0f} steps/s", "",
+                  "| phase | seconds | share | us per env step |", "| --- | ---: | ---: | ---: |"]
+        lines += [f"| {name} | {seconds:.1f} | {seconds / total:.0%} | {seconds / env_steps * 1e6:.1f} |"
+                  for name, seconds in phases]
+        lines.append("")
+        print("\n".join(lines[-len(phases) - 5:]), flush=True)
+    if args.readme is not None:
+        from plot_results import replace_block
+
+        replace_block(args.readme, "breakdown", "\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""Golden rows: the first rows of short runs of each script, made once on one machine and
+committed in tests/golden/. With pinned numerics every x86-64-v3 CPU should give these rows; the
+test fails on one whose numerics differ.
+
+    python tests/golden.py    # (re)makes the fixtures on this machine; they say which CPU made them
+"""
+
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
+
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+import a2c  # noqa: E402
+import a2c_entropy  # noqa: E402
+import actor_critic  # noqa: E402
+import cli  # noqa: E402
+import dqn  # noqa: E402
+import reinforce  # noqa: E402
+
+FOLDER = HERE / "golden"
+RUNS = {  # fixture: (script, results folder, flags); two seeds each, trained as one batch
+    "reinforce": (reinforce, "reinforce", ["--total-steps", "2500"]),
+    "actor_critic": (actor_critic, "actor_critic", ["--total-steps", "2500"]),
+    "a2c": (a2c, "a2c", ["--total-steps", "2500"]),
+    "a2c_entropy": (a2c_entropy, "a2c_entropy", ["--total-steps", "2500"]),
+    "dqn": (dqn, "dqn_replay_target", ["--total-steps", "3000", "--learning-starts", "500",
+                                       "--train-freq", "4", "--target-update", "200"]),
+}
+SEEDS = (42, 43)
+
+
+def rows(name: str, results: Path) -> str:
+    """The rows of fixture ``name``'s runs, made in ``results``, as the fixture's text: each seed's
+    CSV without its wall_seconds column, one after the other."""
+    script, folder, flags = RUNS[name]
+    flags = [*flags, "--runs", str(len(SEEDS)), "--seed", str(SEEDS[0]), "--workers", "1", "--quiet",
+             "--results-dir", str(results)]
+    status = cli.run(script.train, script.parser(), flags)
+    assert status == 0, status
+    text = []
+    for seed in SEEDS:
+        lines = (results / "CartPole-v1" / folder / f"seed_{seed}.csv").read_text().splitlines()
+        text += [f"seed {seed}"] + [line.rsplit(",", 1)[0] for line in lines]
+    return "\n".join(text) + "\n"
+
+
+def main() -> None:
+    FOLDER.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in RUNS:
+            (FOLDER / f"{name}.txt").write_text(rows(name, Path(tmp) / name))
+    state = numerics.state()
+    (FOLDER / "made_on.txt").write_text(f"{state['cpu']}; torch {state['torch_capability']}, MKL "
+                                        f"{state['mkl_branch']}, OpenBLAS {state['openblas_core']}, "
+                                        f"NumPy {', '.join(state['numpy_simd'])}\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""compare.py: identical runs, runs that differ but agree, runs that differ clearly; and what
+Welch's test can detect with 5 runs a side."""
+
+import shutil
+
+import numpy as np
+from helpers import write_run
+
+import compare
+
+
+def runs(root, name, finals, seeds=(42, 43, 44, 45, 46), noise_seed=0):
+    """Five runs whose final returns (the mean of their last 100 episodes) are ``finals``."""
+    rng = np.random.default_rng(noise_seed)
+    for seed, final in zip(seeds, finals, strict=True):
+        early = rng.integers(10, 60, size=150).astype(float)
+        late = np.full(100, float(final))
+        write_run(root, name, seed, [*early, *late], total_steps=1)
+
+
+def test_identical_runs_are_identical(tmp_path):
+    runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305])
+    shutil.copytree(tmp_path / "committed", tmp_path / "reproduced")
+    (v,) = compare.compare(tmp_path / "reproduced", tmp_path / "committed", "CartPole-v1")
+    assert v.identical and v.verdict == "identical" and v.p_value == 1.0 and v.runs == (5, 5)
+
+
+def test_other_rows_from_the_same_distribution_agree(tmp_path):
+    runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305], noise_seed=0)
+    runs(tmp_path / "reproduced", "a2c", [305, 298, 315, 311, 296], noise_seed=1)
+    (v,) = compare.compare(tmp_path / "reproduced", tmp_path / "committed", "CartPole-v1")
+    assert not v.identical and v.verdict == "agrees" and v.p_value > 0.05
+    assert v.committed[0] == np.mean([300, 320, 310, 290, 305])
+
+
+def test_a_shifted_mean_differs(tmp_path):
+    runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305])
+    runs(tmp_path / "reproduced", "a2c", [450, 470, 460, 440, 455], noise_seed=1)
+    (v,) = compare.compare(tmp_path / "reproduced", tmp_path / "committed", "CartPole-v1")
+    assert v.verdict == "differs" and v.p_value < 0.001
+    table = compare.table([v])
+    assert "| A2C | 5 / 5 | differ |" in table and "differs |" in table
+
+
+def test_welch_p_value_by_hand_and_constant_samples():
+    a, b = np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0])
+    # by hand: means 2 and 4, variances 1 and 4, se = sqrt(1/3 + 4/3), t = -2 / se, Welch df 2.94
+    se = np.sqrt(1 / 3 + 4 / 3)
+    df = (1 / 3 + 4 / 3) ** 2 / ((1 / 3) ** 2 / 2 + (4 / 3) ** 2 / 2)
+    from scipy import stats
+    assert compare.welch_p_value(a, b) == 2 * stats.t.sf(2 / se, df)
+    assert compare.welch_p_value(np.full(5, 500.0), np.full(5, 500.0)) == 1.0
+    assert compare.welch_p_value(np.full(5, 500.0), np.full(5, 499.0)) == 0.0
+
+
+def test_the_detectable_difference_is_what_a_simulation_detects():
+    """With 5 runs a side, a shift of d standard deviations is rejected about 80% of the time."""
+    d = compare.detectable_difference(5)
+    assert 1.9 < d < 2.2
+    rng = np.random.default_rng(0)
+    trials = 4000
+    rejected = sum(compare.welch_p_value(rng.normal(d, 1, 5), rng.normal(0, 1, 5)) < 0.05
+                   for _ in range(trials))
+    # Welch's test is slightly less powerful than the pooled test the formula assumes
+    assert 0.72 < rejected / trials < 0.82
