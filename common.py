@@ -29,7 +29,12 @@ torch.distributions.Distribution.set_default_validate_args(False)
 # --------------------------------------------------------------------------------------------------
 class StackedMLP(nn.Module):
     """R fully connected nets ``sizes[0] -> sizes[1] -> ... -> sizes[-1]``, one per run, ReLU
-    between layers and none after the last; layer i's weights are one ``(R, in, out)`` parameter.
+    between layers and none after the last; layer i's weights are one parameter over the R runs.
+
+    A layer with fewer outputs than inputs keeps its weights as ``(R, out, in)`` (as ``nn.Linear``
+    does), the others as ``(R, in, out)``: with the longer dimension last, MKL's batched products of
+    these thin matrices are fastest here (measured: 1.2-1.7x for the output layer, 1.3-1.6x for the
+    first, forward and backward). ``linear_weight(i)`` is layer i's ``(R, out, in)`` either way.
 
     Run r's layers are initialised exactly as ``nn.Linear`` would under ``torch.manual_seed(seed_r)``
     (the weights, then the bias, layer by layer), drawn from ``generators[r]``; a later net built
@@ -40,14 +45,16 @@ class StackedMLP(nn.Module):
         super().__init__()
         self.sizes = list(sizes)
         self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
-        for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
+        self.narrowing = [fan_out < fan_in for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True)]
+        for (fan_in, fan_out), narrowing in zip(zip(sizes[:-1], sizes[1:], strict=True), self.narrowing,
+                                                strict=True):
             weights, biases = [], []
             for g in generators:
                 w, b = torch.empty(fan_out, fan_in), torch.empty(fan_out)
                 nn.init.kaiming_uniform_(w, a=math.sqrt(5), generator=g)  # nn.Linear.reset_parameters
                 bound = 1 / math.sqrt(fan_in)
                 nn.init.uniform_(b, -bound, bound, generator=g)
-                weights.append(w.T)
+                weights.append(w if narrowing else w.T)
                 biases.append(b)
             self.weights.append(nn.Parameter(torch.stack(weights).contiguous()))
             self.biases.append(nn.Parameter(torch.stack(biases)))
@@ -57,6 +64,11 @@ class StackedMLP(nn.Module):
         """NumPy views of the parameters (no copy): they follow every in-place update and restore."""
         pairs = zip(self.weights, self.biases, strict=True)
         return [(w.detach().numpy(), b.detach().numpy()) for w, b in pairs]
+
+    def linear_weight(self, layer: int) -> torch.Tensor:
+        """Layer ``layer``'s weights as ``nn.Linear`` holds them, ``(R, out, in)`` (a view)."""
+        w = self.weights[layer]
+        return w if self.narrowing[layer] else w.transpose(1, 2)
 
     def copy(self) -> StackedMLP:
         """An independent copy (a target network)."""
@@ -68,16 +80,16 @@ class StackedMLP(nn.Module):
         """Outputs ``(G, N, sizes[-1])`` for inputs ``(G, N, sizes[0])``: row g through the nets of
         run ``runs[g]`` (all R runs in order when ``runs`` is None)."""
         last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+        for i, (w, b, narrowing) in enumerate(zip(self.weights, self.biases, self.narrowing, strict=True)):
             if runs is not None:
                 w, b = w[runs], b[runs]
-            if w.shape[-1] == 1:
+            if w.shape[1] == 1 and narrowing:
                 # One output (a value head): a product and a sum. For a batch of one, torch hands a
                 # one-column product to another MKL routine than for a batch of several, and the two
                 # round differently; this way a run's value does not depend on the batch.
-                x = (x * w[:, None, :, 0]).sum(-1, keepdim=True) + b[:, None, :]
+                x = (x * w[:, None, 0, :]).sum(-1, keepdim=True) + b[:, None, :]
             else:
-                x = torch.baddbmm(b[:, None, :], x, w)
+                x = torch.baddbmm(b[:, None, :], x, w.transpose(1, 2) if narrowing else w)
             if i < last:
                 x = torch.relu(x)
         return x
@@ -88,8 +100,8 @@ class StackedMLP(nn.Module):
         would cost more than the step."""
         x = obs
         last = len(self._numpy) - 1
-        for i, (w, b) in enumerate(self._numpy):
-            x = np.matmul(x[:, None, :], w)[:, 0]
+        for i, ((w, b), narrowing) in enumerate(zip(self._numpy, self.narrowing, strict=True)):
+            x = np.matmul(w, x[:, :, None])[..., 0] if narrowing else np.matmul(x[:, None, :], w)[:, 0]
             x += b
             if i < last:
                 np.maximum(x, 0, out=x)

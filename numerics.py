@@ -48,10 +48,14 @@ def cpu_flags() -> set[str]:
 
 
 def cpu_model() -> str:
+    """The CPU's name, with its family and model numbers (a VM's name alone can be generic)."""
     try:
+        fields = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+        if "model name" in fields:
+            return f"{fields['model name']} (family {fields.get('cpu family')}, model {fields.get('model')})"
     except OSError:
         pass
     import platform

@@ -35,10 +35,9 @@ def test_each_run_starts_as_its_own_nn_linear_layers_under_its_seed():
     for r, seed in enumerate([3, 7]):
         torch.manual_seed(seed)
         layers = [nn.Linear(4, 16), nn.Linear(16, 2), nn.Linear(4, 16), nn.Linear(16, 1)]
-        stacked = [*zip(policy.weights, policy.biases, strict=True),
-                   *zip(value.weights, value.biases, strict=True)]
+        stacked = [(net.linear_weight(i), net.biases[i]) for net in (policy, value) for i in range(2)]
         for layer, (w, b) in zip(layers, stacked, strict=True):
-            assert torch.equal(w[r], layer.weight.detach().T) and torch.equal(b[r], layer.bias.detach())
+            assert torch.equal(w[r], layer.weight.detach()) and torch.equal(b[r], layer.bias.detach())
 
 
 def test_numpy_outputs_equal_the_torch_forward_and_follow_updates():
