@@ -4,7 +4,8 @@
 
 Each batch trains in this process (one core, one torch thread) with the engine's own code; timers
 wrap the engine's and the script's phases. Printed per algorithm: seconds and share of each phase,
-and its cost per environment step in microseconds.
+and its cost per environment step in microseconds; and, for scale, what one step of gymnasium's
+CartPole-v1 costs alone.
 """
 
 from __future__ import annotations
@@ -82,6 +83,20 @@ def breakdown(algorithm: str, runs: int, steps: int) -> tuple[list[tuple[str, fl
     return [*phases, ("the rest (the loops, bookkeeping)", total - sum(totals.values()))], total, runs * steps
 
 
+def env_step_cost(steps: int = 100_000) -> float:
+    """Seconds per step of gymnasium's CartPole-v1 (gym.make, its wrappers) alone, alternate actions."""
+    import gymnasium as gym
+
+    env = gym.make("CartPole-v1")
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for i in range(steps):
+        _, _, terminated, truncated, _ = env.step(i & 1)
+        if terminated or truncated:
+            env.reset()
+    return (time.perf_counter() - start) / steps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -93,7 +108,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     pinned = "pinned numerics" if numerics.requested() else "native numerics"
-    lines = [f"{numerics.cpu_model()}, one core, {pinned}; one batch of {args.runs} runs per algorithm.", ""]
+    lines = [f"{numerics.cpu_model()}, one core, {pinned}; one batch of {args.runs} runs per algorithm. "
+             f"For scale: gymnasium's CartPole-v1 step alone takes {env_step_cost() * 1e6:.1f} us.", ""]
     for algorithm, steps in (("a2c", args.a2c_steps), ("dqn", args.dqn_steps)):
         phases, total, env_steps = breakdown(algorithm, args.runs, steps)
         lines += [f"{algorithm}, {args.runs} runs x {steps:,} steps: {total:.1f} s, "

@@ -9,7 +9,9 @@ For each algorithm, one after the other, so that drift of the machine hits all t
   own machinery: planning, worker processes, files);
 - engine, K = 1: the same runs, each alone in its process, --workers at a time;
 - reference (benchmarks/reference.py, the common way): --workers runs of --reference-steps steps,
-  one per process.
+  one per process;
+- engine, unpinned: the engine measurement again in a process started with PINNED_NUMERICS=0, every
+  library on its fastest path for this CPU (the cost of the pinned numerics).
 Every process runs one torch thread on its own core. Printed per algorithm: steps/s per core of each
 (all steps over wall time, start-up included, per worker), over the whole runs and over the first
 --reference-steps steps of every run (the phase of learning the reference ran), the ratios, and
@@ -20,10 +22,12 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import json
 import multiprocessing as mp
 import os
 import platform
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -102,6 +106,18 @@ def in_fresh_process(fn, *args) -> dict:
         return pool.submit(fn, *args).result()
 
 
+def unpinned(algorithm: str, runs: int, steps: int, workers: int, first: int) -> dict:
+    """``measure_engine`` in an interpreter started without the pinned settings (PINNED_NUMERICS=0):
+    every library on its fastest path for this CPU."""
+    env = {k: v for k, v in os.environ.items() if k not in numerics.ENVIRONMENT}
+    env.update(numerics.THREADS, PINNED_NUMERICS="0")
+    code = (f"import sys, json; sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import throughput; "
+            f"print(json.dumps(throughput.measure_engine({algorithm!r}, {runs}, {steps}, {workers}, {first}, "
+            "False)))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -123,8 +139,9 @@ def main() -> None:
              "Steps/s per core, start-up included; first steps: each run's first "
              f"{args.reference_steps:,}, the phase the reference ran.", "",
              "| algorithm | engine | engine, first steps | K = 1 engine | reference | engine / reference, "
-             "first steps | engine / K = 1 | peak RSS MB (engine / K = 1 / reference) |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+             "first steps | engine / K = 1 | engine, unpinned | pinned / unpinned "
+             "| peak RSS MB (engine / K = 1 / reference) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     print("\n".join(lines), flush=True)
     for algorithm in args.algorithms:
         batched = in_fresh_process(measure_engine, algorithm, args.runs, args.steps, args.workers,
@@ -132,12 +149,14 @@ def main() -> None:
         alone = in_fresh_process(measure_engine, algorithm, args.runs, args.steps, args.workers,
                                  args.reference_steps, True)
         ref = in_fresh_process(measure_reference, algorithm, args.reference_steps, args.workers)
+        native = unpinned(algorithm, args.runs, args.steps, args.workers, args.reference_steps)
         rate = {name: m["steps"] / m["seconds"] / args.workers
-                for name, m in (("batched", batched), ("alone", alone), ("ref", ref))}
+                for name, m in (("batched", batched), ("alone", alone), ("ref", ref), ("native", native))}
         lines.append(f"| {algorithm} | {rate['batched']:,.0f} | {batched['first_rate']:,.0f} "
                      f"| {rate['alone']:,.0f} | {ref['first_rate']:,.0f} "
                      f"| {batched['first_rate'] / ref['first_rate']:.1f}x "
-                     f"| {rate['batched'] / rate['alone']:.1f}x "
+                     f"| {rate['batched'] / rate['alone']:.1f}x | {rate['native']:,.0f} "
+                     f"| {rate['batched'] / rate['native']:.2f} "
                      f"| {batched['peak_mb']:.0f} / {alone['peak_mb']:.0f} / {ref['peak_mb']:.0f} |")
         print(lines[-1], flush=True)
     if args.readme is not None:
