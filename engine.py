@@ -191,12 +191,11 @@ class Runs:
             return self._obs
         self.in_episode[ended] = False
         self._end_episodes(ended)
-        if self._should_stop():
-            self._stopped = True
         self._obs = self._obs.copy()  # the caller's copy holds the episodes' last observations
-        for k in ended:
-            if self.status[k] == "running" and not self._stopped:
-                self._start_episode(k)
+        if not self._stop_requested():
+            for k in ended:
+                if self.status[k] == "running":
+                    self._start_episode(k)
         return self._obs
 
     # -- lifecycle, driven by execute() ---------------------------------------------------------
@@ -241,18 +240,17 @@ class Runs:
         if any(c is not None for c in self._checkpoints) and not self._tracked:
             raise RuntimeError("runs resume from checkpoints, but the script did not call runs.track()")
 
-    def _runs_to_continue(self) -> list[int]:
-        if self._should_stop():
-            self._stopped = True
-        return [] if self._stopped else [k for k in range(self.size) if self.status[k] == "running"]
+    def _stop_requested(self) -> bool:
+        """Whether a stop was asked for; once asked, no run starts another episode."""
+        self._stopped = self._stopped or self._should_stop()
+        return self._stopped
 
-    def _reset(self, run: int) -> np.ndarray:
-        obs, _ = self.envs[run].reset(seed=self.jobs[run].seed if self._first_reset[run] else None)
-        self._first_reset[run] = False
-        return obs
+    def _runs_to_continue(self) -> list[int]:
+        return [] if self._stop_requested() else [k for k in range(self.size) if self.status[k] == "running"]
 
     def _start_episode(self, run: int) -> None:
-        self._obs[run] = self._reset(run)
+        self._obs[run], _ = self.envs[run].reset(seed=self.jobs[run].seed if self._first_reset[run] else None)
+        self._first_reset[run] = False
         if self._vector is not None:
             self._vector.state[:, run] = self.envs[run].unwrapped.state
             self._vector.steps[run] = 0
