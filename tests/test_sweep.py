@@ -69,6 +69,10 @@ def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
     assert sweep_rows(tmp_path) == sweep_rows(local_sweep)
     info = read_json(tmp_path / "sweeps/a2c_entropy-entropy_coef/CartPole-v1/entropy_coef=0/seed_42.json")
     assert info["status"] == "completed"
+    numerics = info["numerics"]  # the Ray task's process was pinned too, through its runtime env
+    assert numerics["pinned"] and numerics["loaded_before_pinning"] == []
+    assert (numerics["torch_capability"], numerics["mkl_branch"], numerics["openblas_core"]) == \
+        ("AVX2", "COMPATIBLE", "Nehalem")
     assert not list(tmp_path.rglob("*.tmp"))
 
 
