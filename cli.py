@@ -17,7 +17,11 @@ EXIT_FAILED, EXIT_USAGE = 1, 2
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows each flag's default and keeps the description's line breaks."""
+    """Shows each flag's default once and keeps the description's line breaks. A flag whose default
+    is None says in its help what happens then."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        return action.help if action.default is None else super()._get_help_string(action)
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -79,6 +83,10 @@ def add_run_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gzip", action="store_true",
                         help="compress each CSV to seed_<seed>.csv.gz when its run completes")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--checkpoint-every", type=nonnegative_float, default=60.0, metavar="SECONDS",
+                        help="save each run's checkpoint at the first episode end after this many "
+                             "seconds (and at episode 0), so that a killed run resumes from there; "
+                             "0: only when stopped by a signal")
 
 
 def build_parser(
@@ -113,10 +121,18 @@ def build_parser(
 
 def check_env_id(parser: ArgumentParser, env_id: str) -> None:
     """Stop with a usage error unless ``env_id`` is known and has spaces the scripts support."""
+    import importlib
+
     import gymnasium as gym
 
+    module, _, name = env_id.rpartition(":")  # "module:Env-v0": the module registers it (as in gym.make)
+    if module:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            parser.error(f"argument --env-id: cannot import {module!r} for {env_id!r}: {exc}")
     try:
-        gym.spec(env_id)
+        gym.spec(name)
     except gym.error.Error:
         parser.error(f"argument --env-id: unknown environment {env_id!r} (see gymnasium.pprint_registry())")
     try:

@@ -38,12 +38,17 @@ from torch import nn
 
 from common import Episodes
 from planning import RUN_FLAGS, Job
-from runfiles import RunRecord, now
+from runfiles import RunFileError, RunRecord, now
 
 NOISE_BLOCK = 128  # Gumbel noise for the actions is drawn this many steps at a time
 VECTOR_RUNS = 6  # from this many runs on, step-wise CartPole runs step in gymnasium's vector env
 Report = Callable[[int, list[float]], None]  # (steps, finished episodes' returns) for the progress bar
 OnEnd = Callable[[int, str, "str | None"], None]  # (job index, status, error) when a run ends
+
+
+class StopNow(BaseException):
+    """A second stop signal: the runs end at once, their CSVs whole, resumable from their last
+    checkpoint (raised by the signal handler, so not an ``Exception``)."""
 
 
 def versions() -> dict:
@@ -75,13 +80,16 @@ class Runs:
         self.status = ["running"] * self.size
         self.errors: list[str | None] = [None] * self.size
         self._first_reset = [True] * self.size  # the first reset seeds the environment
-        self._checkpoints = [torch.load(j.files.checkpoint) if j.files.checkpoint.exists() else None
-                             for j in jobs]
+        self._start_errors: list[str | None] = [None] * self.size  # a run that cannot start fails alone
+        self._checkpoints = [self._load_checkpoint(k) for k in range(self.size)]
+        self._every = float(jobs[0].args.checkpoint_every)  # seconds between checkpoints; 0: none
+        self._saved_at = np.full(self.size, -math.inf)  # when each run's checkpoint was last saved
         self._wall_before = [c["wall_seconds"] if c else 0.0 for c in self._checkpoints]
         for k, c in enumerate(self._checkpoints):
             if c is not None:
                 self.episode[k], self.env_steps[k] = c["episode"], c["env_steps"]
-        self._tracked: dict[str, object] = {}
+        self._logged = [(int(e), int(n)) for e, n in zip(self.episode, self.env_steps, strict=True)]  # rows
+        self._tracked: dict[str, object] | None = None  # what the runs learn, once the script says
         self._checked_version: list[int] | None = None  # the parameters' versions when last checked
         self._stopped = False
         self._obs = np.zeros((self.size, self.obs_dim), dtype=np.float32)  # each run's current observation
@@ -94,7 +102,7 @@ class Runs:
         self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
         self._reported = np.minimum(self.env_steps, self.args.total_steps)
         state = numerics.state()
-        self.records = [RunRecord(j.files, self._info(j, state), c["episode"] if c else None)
+        self.records = [RunRecord(j.files, self._info(j, state), c["episode"] if c is not None else None)
                         for j, c in zip(jobs, self._checkpoints, strict=True)]
 
     # -- what a training script uses ------------------------------------------------------------
@@ -124,7 +132,7 @@ class Runs:
         net of it), until every run has taken its ``--total-steps`` (or a stop is requested, between
         two rounds). Each round is one ``Episodes``, padded to the power of two of its longest
         episode. The script updates and logs, then asks for the next round, which writes the rows."""
-        self._require_tracked()
+        self._begin()
         while True:
             runs = self._runs_to_continue()
             if not runs:
@@ -140,7 +148,7 @@ class Runs:
         per run: one call for all runs instead of one per run) when there are ``VECTOR_RUNS`` or more.
         It computes CartPole's steps as ``CartPoleEnv`` does, to the bit; each run's resets still come
         from its own environment, whose state is copied in, so the rows are the same either way."""
-        self._require_tracked()
+        self._begin()
         spec = self.envs[0].spec
         if self.size >= VECTOR_RUNS and spec is not None and spec.vector_entry_point is not None:
             vector = gym.make_vec(spec.id, num_envs=self.size, vectorization_mode="vector_entry_point")
@@ -200,9 +208,15 @@ class Runs:
 
     # -- lifecycle, driven by execute() ---------------------------------------------------------
     def start(self) -> None:
+        """Write each run's JSON (``running``) and open its CSV; a run whose files fail fails alone."""
         self._started = time.monotonic()
-        for record in self.records:
-            record.start()
+        for k, record in enumerate(self.records):
+            try:
+                if self._start_errors[k]:
+                    raise RunFileError(self._start_errors[k])
+                record.start()
+            except RunFileError as exc:
+                self._end(k, "failed", str(exc))
 
     def wall_seconds(self, run: int) -> float:
         return self._wall_before[run] + time.monotonic() - self._started
@@ -213,6 +227,15 @@ class Runs:
             if self.status[k] == "running":
                 self._end(k, "failed", error)
 
+    def stop_now(self) -> None:
+        """A second stop signal, mid-episode: each run still going closes its CSV (whole rows) and
+        is ``interrupted``, to resume from its last checkpoint (its later rows are cut back then)."""
+        for k in range(self.size):
+            if self.status[k] == "running":
+                self.episode[k], self.env_steps[k] = self._logged[k]  # the JSON counts the rows
+                self._end(k, "interrupted", None)
+        self._flush_report()
+
     def close(self) -> None:
         """End the runs still going: interrupted if a stop was requested (each saves its
         checkpoint), else the script ended early, which is a fault."""
@@ -220,7 +243,11 @@ class Runs:
             if self.status[k] != "running":
                 continue
             if self._stopped and not self.in_episode[k]:
-                self.records[k].save_checkpoint(self._checkpoint(k))
+                try:
+                    self.records[k].save_checkpoint(self._checkpoint(k))
+                except RunFileError as exc:
+                    self._end(k, "failed", str(exc))
+                    continue
                 self._end(k, "interrupted", None)
             else:
                 self._end(k, "failed", "the training loop ended before the run's --total-steps")
@@ -236,9 +263,36 @@ class Runs:
                 "start_time": now(), "end_time": None, "wall_seconds": None, "env_steps": 0,
                 "episodes": 0, "error": None, "resumed_at_episode": []}
 
-    def _require_tracked(self) -> None:
-        if any(c is not None for c in self._checkpoints) and not self._tracked:
-            raise RuntimeError("runs resume from checkpoints, but the script did not call runs.track()")
+    def _load_checkpoint(self, run: int) -> dict | None:
+        path = self.jobs[run].files.checkpoint
+        if not path.exists():
+            return None
+        try:
+            return torch.load(path)
+        except Exception as exc:  # truncated or not a checkpoint: this run fails, the others go on
+            self._start_errors[run] = f"cannot resume from {path}: {type(exc).__name__}: {exc}"
+            return None
+
+    def _begin(self) -> None:
+        """Before the first step: the script registered what it learns, and each new run saves a
+        checkpoint at episode 0, so that a killed run always has one to resume from."""
+        if self._tracked is None:
+            raise RuntimeError("the script must call runs.track() before it steps the runs")
+        for k in range(self.size):
+            if self.status[k] == "running":
+                if self._checkpoints[k] is None:
+                    self._save_checkpoint_if_due(k)
+                else:
+                    self._saved_at[k] = time.monotonic()
+
+    def _save_checkpoint_if_due(self, run: int) -> None:
+        """At an episode boundary: save the run's checkpoint every ``--checkpoint-every`` seconds."""
+        if self._every and time.monotonic() - self._saved_at[run] >= self._every:
+            try:
+                self.records[run].save_checkpoint(self._checkpoint(run))
+            except RunFileError as exc:
+                self._end(run, "failed", str(exc))
+            self._saved_at[run] = time.monotonic()
 
     def _stop_requested(self) -> bool:
         """Whether a stop was asked for; once asked, no run starts another episode."""
@@ -319,6 +373,7 @@ class Runs:
                 error = bad[0] if bad else "a network parameter is not finite after the update of"
                 self._end(k, "failed", f"{error} {'at ' if bad else ''}{where}")
                 continue
+            self._logged[k] = (int(self.episode[k]), int(self.env_steps[k]))
             self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
                                 int(self._length[k]), metrics, self.wall_seconds(k))
             self._progress(k, float(self._return[k]))
@@ -327,13 +382,16 @@ class Runs:
                 self.records[k].flush()
                 if self.env_steps[k] >= self.args.total_steps[k]:
                     self._end(k, "completed", None)
+                else:
+                    self._save_checkpoint_if_due(k)
         if time.monotonic() - self._last_report > 0.2:
             self._flush_report()
 
     def _finite_parameters(self) -> np.ndarray:
         """Per run: are all its network parameters finite? ``(R,)`` bool. Checked again only after
         the parameters changed (their in-place version counters say so)."""
-        params = [p for obj in self._tracked.values() if isinstance(obj, nn.Module) for p in obj.parameters()]
+        params = [p for obj in (self._tracked or {}).values() if isinstance(obj, nn.Module)
+                  for p in obj.parameters()]
         version = [p._version for p in params]
         if version != self._checked_version:
             self._checked_version = version
@@ -353,11 +411,16 @@ class Runs:
         self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
 
     def _end(self, run: int, status: str, error: str | None) -> None:
-        self.status[run], self.errors[run] = status, error
+        """Record how a run ended; if its files cannot be finished (a full disk), it failed."""
         self.in_episode[run] = False
-        self.records[run].finish(status, error, compress=bool(self.jobs[run].args.gzip),
-                                 env_steps=int(self.env_steps[run]), episodes=int(self.episode[run]),
-                                 wall_seconds=round(self.wall_seconds(run), 3))
+        counters = {"env_steps": int(self.env_steps[run]), "episodes": int(self.episode[run]),
+                    "wall_seconds": round(self.wall_seconds(run), 3)}
+        try:
+            self.records[run].finish(status, error, compress=bool(self.jobs[run].args.gzip), **counters)
+        except RunFileError as exc:
+            status, error = "failed", str(exc)
+            self.records[run].give_up(error, **counters)
+        self.status[run], self.errors[run] = status, error
         if self._on_end is not None:
             self._flush_report()
             self._on_end(run, status, error)
@@ -387,12 +450,15 @@ def execute(jobs: list[Job], should_stop: Callable[[], bool], report: Report,
     torch.set_num_threads(1)
     try:
         runs = Runs(jobs, should_stop, report, on_end)
-        runs.start()
-    except Exception as exc:  # the batch could not start (a bad checkpoint, say): nothing ran
+    except Exception as exc:  # the batch could not be set up: nothing was written
         return [("failed", f"{type(exc).__name__}: {exc}")] * len(jobs)
     try:
+        runs.start()
         jobs[0].train(runs)
+        runs.close()
+    except StopNow:
+        runs.stop_now()
     except Exception as exc:  # recorded in each run's JSON
         runs.abort(f"{type(exc).__name__}: {exc}")
-    runs.close()
+        runs.close()
     return list(zip(runs.status, runs.errors, strict=True))

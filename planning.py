@@ -13,8 +13,9 @@ from pathlib import Path
 
 from runfiles import RunFiles
 
-RUN_FLAGS = ("results_dir", "workers", "force", "gzip", "quiet", "runs", "seed")  # how to run, not what
-NOT_RECORDED = ("runs", "workers", "force", "quiet")  # not part of a run's configuration
+RUN_FLAGS = ("results_dir", "workers", "force", "gzip", "quiet", "checkpoint_every",  # how to run, not what
+             "runs", "seed")
+NOT_RECORDED = ("runs", "workers", "force", "quiet", "checkpoint_every")  # not part of a run's configuration
 NOT_COMPARED = ("results_dir", "gzip")  # recorded, but a run may continue under other values
 
 
@@ -53,7 +54,8 @@ class Job:
 
 def existing_status(job: Job) -> str | None:
     """``None`` when the job has no files yet, else what stands there: the status its JSON records,
-    or why it cannot be continued."""
+    or why it cannot be continued. Read under the run's lock (``runlock``): ``running`` then means
+    that the process which wrote it is gone."""
     files = job.files
     if not files.any_exist():
         return None
@@ -68,30 +70,48 @@ def existing_status(job: Job) -> str | None:
     if changed:
         return "a different configuration: " + ", ".join(
             f"{k} {config.get(k)} there, {wanted.get(k)} now" for k in changed)
-    if status == "interrupted" and not files.checkpoint.exists():
-        return "interrupted without checkpoint"
     return status
 
 
-def plan(jobs: list[Job], force: bool) -> tuple[list[Job], list[str], str | None]:
-    """Which jobs to run. Returns (jobs to run, notes, error). Nothing is written or deleted here."""
-    todo, notes, skipped = [], [], []
+@dataclass
+class Plan:
+    """What a command will do with its jobs."""
+
+    todo: list[Job]  # to run: new, resumed or restarted
+    fresh: list[Job]  # of those, the ones whose old files are removed first (--force, restarts)
+    notes: list[str]
+    error: str | None = None
+
+
+def plan(jobs: list[Job], force: bool) -> Plan:
+    """Which jobs to run. Nothing is written or deleted here."""
+    result, skipped = Plan([], [], []), []
     for job in jobs:
         status = None if force else existing_status(job)
+        where = job.folder
         if status is None:
-            todo.append(job)
+            result.todo.append(job)
+            if force:
+                result.fresh.append(job)
         elif status == "completed":
-            skipped.append(f"{job.describe()}: already completed in {job.folder}, "
-                           "skipped (--force reruns it)")
-        elif status == "interrupted":
-            todo.append(job)
-            notes.append(f"{job.describe()}: resuming the interrupted run in {job.folder}")
+            skipped.append(f"{job.describe()}: already completed in {where}, skipped (--force reruns it)")
+        elif status in ("interrupted", "running") and job.files.checkpoint.exists():
+            result.todo.append(job)
+            how = "interrupted" if status == "interrupted" else "left by a process that was killed"
+            result.notes.append(f"{job.describe()}: resuming the run {how} in {where}, from its checkpoint")
+        elif status in ("interrupted", "running"):  # stopped before its first checkpoint: nothing to keep
+            result.todo.append(job)
+            result.fresh.append(job)
+            result.notes.append(f"{job.describe()}: restarting the run in {where}, which stopped before its "
+                                "first checkpoint")
         else:
-            return [], notes, (f"results for {job.describe()} already exist in {job.folder} ({status}); "
-                               "rerun with --force to replace them, or use another --results-dir")
+            result.error = (f"results for {job.describe()} already exist in {where} ({status}); "
+                            "rerun with --force to replace them, or use another --results-dir")
+            return result
     if len(skipped) > 3:  # one line for many
         skipped = [f"{len(skipped)} runs already completed, skipped (--force reruns them)"]
-    return todo, skipped + notes, None
+    result.notes = skipped + result.notes
+    return result
 
 
 def batches(jobs: list[Job], workers: int, largest: int | None = None) -> list[list[int]]:

@@ -65,6 +65,7 @@ class RunData:
     path: Path
     env_steps: np.ndarray  # (E,) int, increasing
     returns: np.ndarray  # (E,) float
+    total_steps: int | None = None  # the run's --total-steps
 
 
 @dataclass
@@ -143,7 +144,7 @@ def load_algorithm(folder: Path) -> AlgorithmRuns:
         if steps[-1] < total:
             incomplete.append(f"{meta.stem}: stops at {int(steps[-1])} of {total} steps")
             continue
-        runs.append(RunData(path, steps.astype(np.int64), returns))
+        runs.append(RunData(path, steps.astype(np.int64), returns, total))
     return AlgorithmRuns(folder.name, runs, incomplete)
 
 
@@ -460,6 +461,10 @@ def sweep_main(args: argparse.Namespace) -> int:
     if not runs:
         print("plot_results.py: error: no completed runs in the sweeps", file=sys.stderr)
         return 1
+    mixed = mixed_totals(runs)
+    if mixed:
+        print(f"plot_results.py: error: {mixed}", file=sys.stderr)
+        return 1
     grid = np.linspace(0, int(min(r.env_steps[-1] for r in runs)), args.grid_points)
     out_dir = args.out_dir or args.sweep[0].parent / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -499,6 +504,21 @@ def update_readme(readme: Path, block: str, table: Path) -> bool:
     return True
 
 
+def mixed_totals(runs: list[RunData]) -> str | None:
+    """Why runs of different ``--total-steps`` cannot share a figure (their curves would all be cut
+    to the shortest), naming them; None when they agree."""
+    by_total: dict[int | None, dict[str, list[str]]] = {}
+    for run in runs:
+        seeds = by_total.setdefault(run.total_steps, {}).setdefault(run.path.parent.name, [])
+        seeds.append(run.path.name.split(".")[0].removeprefix("seed_"))
+    if len(by_total) < 2:
+        return None
+    listed = "; ".join(f"--total-steps {total}: " + ", ".join(f"{folder} seed {' '.join(seeds)}"
+                                                              for folder, seeds in folders.items())
+                       for total, folders in by_total.items())
+    return f"the runs do not share one --total-steps ({listed}); plot them apart (--algorithms) or rerun them"
+
+
 def build_parser() -> argparse.ArgumentParser:
     from cli import ArgumentParser, HelpFormatter, positive_int
 
@@ -512,7 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--grid-points", type=positive_int, default=500,
                         help="points of the common grid of environment steps")
     parser.add_argument("--out-dir", type=Path, default=None,
-                        help="where to write (default: <results-dir>/<env-id>/figures)")
+                        help="where to write (default: <results-dir>/<env-id>/figures, or beside "
+                             "the first sweep)")
     parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
                         help="figure file formats")
     parser.add_argument("--readme", type=Path, default=None,
@@ -537,6 +558,10 @@ def main(argv: list[str] | None = None) -> int:
     if not complete:
         print(f"plot_results.py: error: no completed runs under {args.results_dir / args.env_id}",
               file=sys.stderr)
+        return 1
+    mixed = mixed_totals([r for a in complete for r in a.runs])
+    if mixed:
+        print(f"plot_results.py: error: {mixed}", file=sys.stderr)
         return 1
     total = int(min(r.env_steps[-1] for a in complete for r in a.runs))
     grid = np.linspace(0, total, args.grid_points)

@@ -74,7 +74,7 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     return 0
 
 
-def main() -> None:
+def build_parser() -> cli.ArgumentParser:
     parser = cli.ArgumentParser(prog="reproduce.py", description=__doc__,
                                    formatter_class=cli.HelpFormatter)
     parser.add_argument("--total-steps", type=cli.positive_int, default=1_000_000,
@@ -84,13 +84,19 @@ def main() -> None:
     parser.add_argument("--ablations", action="store_true",
                         help="then run and draw the ablation sweeps (75 more runs)")
     parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
-                        help="end with a verdict on each method against the runs in DIR (compare.py); "
-                             "None: this project's results/ unless --results-dir is results/ itself")
+                        help="end with a verdict on each method against the runs in DIR (compare.py) "
+                             "(default: this project's results/, unless --results-dir is results/ itself)")
     cli.add_run_flags(parser)
+    return parser
+
+
+def main() -> None:
+    parser = build_parser()
     args = parser.parse_args()
     cli.check_numerics(parser)
     flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
-             "--results-dir", str(args.results_dir), "--gzip"]
+             "--results-dir", str(args.results_dir), "--checkpoint-every", str(args.checkpoint_every),
+             "--gzip"]
     jobs = []
     for script, extra in EXPERIMENTS:
         script_parser = script.parser()

@@ -16,6 +16,8 @@ import gzip
 import json
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,11 +30,25 @@ def now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
+class RunFileError(Exception):
+    """A run's file cannot be read or written; the message names the file and the problem."""
+
+
+@contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """Turn an ``OSError`` while writing ``path`` (a full disk, say) into a ``RunFileError``."""
+    try:
+        yield
+    except OSError as exc:
+        raise RunFileError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
 def write_json(path: Path, data: dict) -> None:
     """Write ``data`` atomically: a temporary file in the same folder, then a rename."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    with writing(tmp):
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
 
 
 @dataclass(frozen=True)
@@ -59,6 +75,11 @@ class RunFiles:
     @property
     def checkpoint(self) -> Path:
         return self.path(".ckpt")
+
+    @property
+    def lock(self) -> Path:
+        """Held by the process that trains the run (``runlock``); neither removed nor shipped."""
+        return self.path(".lock")
 
     def any_exist(self) -> bool:
         return any(self.path(s).exists() for s in self.SUFFIXES)
@@ -87,9 +108,10 @@ class RunFiles:
 def gzip_file(path: Path) -> None:
     """Replace ``path`` by ``path.gz`` (written atomically)."""
     tmp = path.with_name(path.name + ".gz.tmp")
-    with path.open("rb") as src, gzip.open(tmp, "wb") as dst:
-        shutil.copyfileobj(src, dst)
-    os.replace(tmp, path.with_name(path.name + ".gz"))
+    with writing(tmp):
+        with path.open("rb") as src, gzip.open(tmp, "wb") as dst:
+            shutil.copyfileobj(src, dst)
+        os.replace(tmp, path.with_name(path.name + ".gz"))
     path.unlink()
 
 
@@ -107,18 +129,26 @@ class RunRecord:
         self._csv = None
 
     def start(self) -> None:
-        self.files.folder.mkdir(parents=True, exist_ok=True)
+        files = self.files
+        with writing(files.folder):
+            files.folder.mkdir(parents=True, exist_ok=True)
         if self._resumed is not None:
-            old = json.loads(self.files.json.read_text())
-            self.info.update(start_time=old["start_time"],
-                             resumed_at_episode=old.get("resumed_at_episode", []) + [self._resumed])
-            lines = self.files.csv.read_text().splitlines(keepends=True)[: 1 + self._resumed]
-            self.files.csv.write_text("".join(lines))
-            self._csv = self.files.csv.open("a")
-            if self._resumed:
+            try:
+                old = json.loads(files.json.read_text())
+                self.info.update(start_time=old["start_time"],
+                                 resumed_at_episode=old.get("resumed_at_episode", []) + [self._resumed])
+                lines = files.csv.read_text().splitlines(keepends=True)[: 1 + self._resumed]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise RunFileError(f"cannot resume: {files.json} or {files.csv} is unreadable "
+                                   f"({exc})") from None
+            if lines:  # the header, then the rows up to the checkpoint's episode
                 self.metrics = tuple(lines[0].rstrip("\n").split(",")[len(CSV_COLUMNS):-1])
+            with writing(files.csv):
+                files.csv.write_text("".join(lines))
+                self._csv = files.csv.open("a")
         else:
-            self._csv = self.files.csv.open("w")
+            with writing(files.csv):
+                self._csv = files.csv.open("w")
         self.write_info()
 
     def row(self, episode: int, env_steps: int, episode_return: float, length: int,
@@ -130,10 +160,12 @@ class RunRecord:
         elif tuple(metrics) != self.metrics:
             raise ValueError(f"logged metrics {tuple(metrics)}, expected {self.metrics}")
         fields = "".join("," if v is None else f"{v:.6g}," for v in metrics.values())
-        self._csv.write(f"{episode},{env_steps},{episode_return!r},{length},{fields}{wall_seconds:.3f}\n")
+        with writing(self.files.csv):
+            self._csv.write(f"{episode},{env_steps},{episode_return!r},{length},{fields}{wall_seconds:.3f}\n")
 
     def flush(self) -> None:
-        self._csv.flush()
+        with writing(self.files.csv):
+            self._csv.flush()
 
     def write_info(self, **counters) -> None:
         self.info.update(counters)
@@ -141,16 +173,34 @@ class RunRecord:
 
     def save_checkpoint(self, state: dict) -> None:
         tmp = self.files.path(".ckpt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.files.checkpoint)
+        with writing(tmp):
+            torch.save(state, tmp)
+            os.replace(tmp, self.files.checkpoint)
 
     def finish(self, status: str, error: str | None, compress: bool, **counters) -> None:
         """Close the CSV and record the end. The caller saves the checkpoint first when interrupted;
         any other end deletes it."""
         if self._csv is not None:
-            self._csv.close()
-        if status != "interrupted":
-            self.files.checkpoint.unlink(missing_ok=True)
+            csv, self._csv = self._csv, None
+            with writing(self.files.csv):
+                csv.close()
         if status == "completed" and compress:
             gzip_file(self.files.csv)
         self.write_info(status=status, error=error, end_time=now(), **counters)
+        if status != "interrupted":
+            self.files.checkpoint.unlink(missing_ok=True)
+
+    def give_up(self, error: str, **counters) -> None:
+        """``finish`` failed: record the failure if the JSON can still be written, and keep the
+        checkpoint (a resume needs only it and the CSV's first rows)."""
+        try:
+            if self._csv is not None:
+                self._csv.close()
+        except OSError:
+            pass
+        self._csv = None
+        self.files.path(".csv.gz.tmp").unlink(missing_ok=True)
+        try:
+            self.write_info(status="failed", error=error, end_time=now(), **counters)
+        except RunFileError:  # the JSON still says running; the run's lock tells that its process ended
+            pass

@@ -29,6 +29,7 @@ import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths befor
 import argparse
 import importlib
 import itertools
+import json
 import logging
 import socket
 import sys
@@ -40,12 +41,13 @@ from pathlib import Path
 import cli
 import engine
 import workers
-from planning import RUN_FLAGS, Job, batches, plan
+from planning import RUN_FLAGS, Job, batches
 from runfiles import write_json
 
 SCRIPTS = ("reinforce", "actor_critic", "a2c", "a2c_entropy", "dqn")
 NOT_HYPERPARAMETERS = {"help", *RUN_FLAGS}
 ROOT = Path(__file__).resolve().parent
+TASK_RETRIES = 3  # Ray reruns a task whose node or worker died this many times
 RAY_MISSING = "--ray needs Ray, which is not installed: pip install -r requirements-ray.txt"
 
 
@@ -66,8 +68,8 @@ def build_parser() -> cli.ArgumentParser:
     parser.add_argument("--grid", action="append", required=True, metavar="NAME=V1,V2,...",
                         help="a hyperparameter flag of the script and its values (repeatable)")
     parser.add_argument("--name", default=None,
-                        help="the sweep's folder under <results-dir>/sweeps; "
-                             "None: <algorithm>-<swept flags>, e.g. a2c-n_step")
+                        help="the sweep's folder under <results-dir>/sweeps "
+                             "(default: <algorithm>-<swept flags>, e.g. a2c-n_step)")
     parser.add_argument("--ray", default=None, metavar="local|auto|ADDRESS",
                         help="run on Ray: a local instance, the cluster this machine belongs to, "
                              "or the cluster at ADDRESS")
@@ -115,7 +117,8 @@ def build_jobs(args: argparse.Namespace, fixed: list[str],
     if "/" in name or name in (".", ".."):
         parser.error(f"argument --name: {name!r} is not a folder name")
     sweep_dir = args.results_dir / "sweeps" / name
-    run_flags = ["--results-dir", str(sweep_dir), *(["--gzip"] if args.gzip else [])]
+    run_flags = ["--results-dir", str(sweep_dir), "--checkpoint-every", str(args.checkpoint_every),
+                 *(["--gzip"] if args.gzip else [])]
     jobs, settings = [], []
     for choice in itertools.product(*(range(len(a.values)) for a in axes)):
         setting = ",".join(f"{a.dest}={a.values[i]}" for a, i in zip(axes, choice, strict=True))
@@ -171,6 +174,8 @@ def run_remote(jobs: list[Job], files: list[dict[str, bytes]], coordinator
                ) -> list[tuple[str, str | None, dict[str, bytes]]]:
     """A Ray task: one batch of runs in a temporary folder of its node; returns how each ended and
     its files."""
+    import ray
+
     stop = RemoteStop(coordinator)
     if stop():
         return [("not started", None, {})] * len(jobs)
@@ -180,6 +185,12 @@ def run_remote(jobs: list[Job], files: list[dict[str, bytes]], coordinator
         for job, shipped in zip(here, files, strict=True):
             job.files.write_all(shipped)  # an interrupted run's files, to resume from
         ended = engine.execute(here, stop, lambda steps, returns: coordinator.report.remote(steps, returns))
+        node = {"node_id": ray.get_runtime_context().get_node_id(), "node_results_dir": tmp}
+        for job, home in zip(here, jobs, strict=True):  # the JSON names where its files belong
+            if job.files.json.exists():
+                info = json.loads(job.files.json.read_text())
+                info["config"]["results_dir"], info["ray"] = str(home.args.results_dir), node
+                write_json(job.files.json, info)
         return [(status, error, job.files.read_all())
                 for (status, error), job in zip(ended, here, strict=True)]
 
@@ -201,6 +212,7 @@ def ray_runner(address: str, cpus: int, quiet: bool) -> workers.JobRunner:
 
     def run(jobs: list[Job], stop: workers.StopFlag) -> list[workers.Outcome]:
         import ray
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
                    "runtime_env": {"working_dir": str(ROOT), "env_vars": dict(numerics.ENVIRONMENT),
@@ -218,8 +230,11 @@ def ray_runner(address: str, cpus: int, quiet: bool) -> workers.JobRunner:
         stop.install()  # again after ray.init, so that SIGINT and SIGTERM stop the runs at an episode's end
         progress = workers.Progress(jobs, quiet)
         try:
-            coordinator = ray.remote(num_cpus=0)(Coordinator).remote()
-            task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
+            here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+            coordinator = ray.remote(num_cpus=0, scheduling_strategy=here)(Coordinator).remote()
+            # a task lost with its node (or its worker process) runs again elsewhere, from the files
+            # it was given: its runs' rows are the same
+            task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(run_remote)
             tasks = batches(jobs, int(ray.cluster_resources().get("CPU", 1)))
             pending = {task.remote([jobs[i] for i in indices], [jobs[i].files.read_all() for i in indices],
                                    coordinator): indices for indices in tasks}
@@ -269,14 +284,14 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(RAY_MISSING)
     cli.check_numerics(parser)
     jobs, sweep_dir, description = build_jobs(args, fixed, parser)
-    _, _, error = plan(jobs, args.force)  # before sweep.json: a refused sweep writes nothing
-    if error:
-        parser.error(error)
-    sweep_dir.mkdir(parents=True, exist_ok=True)
-    write_json(sweep_dir / "sweep.json", description)
+
+    def write_description() -> None:  # once the plan stands: a refused sweep writes nothing
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        write_json(sweep_dir / "sweep.json", description)
+
     runner = None if args.ray is None else ray_runner(args.ray, args.workers, args.quiet)
     try:
-        return workers.launch(jobs, args, parser, runner)
+        return workers.launch(jobs, args, parser, runner, prepare=write_description)
     except SweepError as exc:
         print(f"sweep.py: error: {exc}", file=sys.stderr)
         return cli.EXIT_FAILED

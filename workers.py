@@ -11,7 +11,8 @@ import queue
 import signal
 import sys
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,7 @@ from tqdm import tqdm
 import engine
 from planning import Job, batches, plan
 from runfiles import now, write_json
+from runlock import LiveRunError, RunLocks
 
 EXIT_FAILED = 1
 
@@ -55,15 +57,20 @@ class Progress:
 
 class StopFlag:
     """Set by SIGINT or SIGTERM; the runs check it between episodes. The handler only records the
-    signal; whoever runs the jobs forwards the stop. ``restore`` puts the previous handlers back."""
+    signal, and whoever runs the jobs forwards the stop. A second signal, while ``abortable``, raises
+    ``engine.StopNow`` to end at once. With ``parent``, the flag is also set when that process is gone
+    (a worker whose command was killed). ``restore`` puts the previous handlers back."""
 
-    def __init__(self) -> None:
-        self.signal: int | None = None
+    def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM),
+                 parent: int | None = None) -> None:
+        self.signal: int | None = None  # the first one
+        self.count = 0
+        self._signals, self._parent, self._abortable = signals, parent, False
         self._previous: dict[int, object] = {}
 
     def install(self) -> None:
-        """Handle SIGINT and SIGTERM (again, after a library replaced the handlers)."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        """Handle the signals (again, after a library replaced the handlers)."""
+        for sig in self._signals:
             previous = signal.signal(sig, self._handle)
             self._previous.setdefault(sig, previous)
 
@@ -72,10 +79,24 @@ class StopFlag:
             signal.signal(sig, handler)
         self._previous = {}
 
+    @contextmanager
+    def abortable(self) -> Iterator[None]:
+        """While training: a second signal ends the runs at once (``engine.StopNow``)."""
+        self._abortable = True
+        try:
+            yield
+        finally:
+            self._abortable = False
+
     def _handle(self, signum: int, _frame) -> None:
-        self.signal = signum
+        self.signal = self.signal or signum
+        self.count += 1
+        if self.count == 2 and self._abortable:
+            raise engine.StopNow
 
     def __call__(self) -> bool:
+        if self.signal is None and self._parent is not None and os.getppid() != self._parent:
+            self.signal = signal.SIGTERM  # the command that started this worker is gone
         return self.signal is not None
 
 
@@ -91,7 +112,8 @@ JobRunner = Callable[[list[Job], StopFlag], list[Outcome]]
 
 def _worker(tasks: mp.Queue, events: mp.Queue) -> None:
     """A worker process: trains batches from ``tasks`` until it gets None or is asked to stop."""
-    stop = StopFlag()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the command, which forwards it
+    stop = StopFlag((signal.SIGTERM,), parent=os.getppid())
     stop.install()
     while not stop():
         task = tasks.get()
@@ -106,7 +128,8 @@ def _worker(tasks: mp.Queue, events: mp.Queue) -> None:
         def on_end(k: int, status: str, error: str | None, indices=indices) -> None:
             events.put(("end", indices[k], status, error))
 
-        engine.execute(jobs, stop, report, on_end)
+        with stop.abortable():
+            engine.execute(jobs, stop, report, on_end)
 
 
 def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag,
@@ -126,7 +149,8 @@ def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag,
                     outcomes[indices[k]] = Outcome(jobs[indices[k]], status, error)
                     progress.run_finished()
 
-                engine.execute([jobs[i] for i in indices], stop, progress.advance, on_end)
+                with stop.abortable():
+                    engine.execute([jobs[i] for i in indices], stop, progress.advance, on_end)
             return [outcomes[i] for i in sorted(outcomes)]
         return _run_in_processes(jobs, tasks, min(workers, len(tasks)), stop, progress)
     finally:
@@ -146,7 +170,7 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
         p.start()
     results: dict[int, Outcome] = {}
     started: dict[int, int] = {}  # task number: pid of the worker training it
-    forwarded = False
+    forwarded = 0  # stop signals passed on to the workers: the first stops them, the second at once
 
     def handle(event: tuple) -> None:
         if event[0] == "start":
@@ -158,11 +182,11 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
             progress.run_finished()
 
     while len(results) < len(jobs):
-        if stop() and not forwarded:  # a SIGTERM to this process stops the workers too
+        if stop() and forwarded < min(stop.count, 2):  # a signal to this process stops the workers too
             for p in procs:
                 if p.is_alive() and p.pid is not None:
                     os.kill(p.pid, signal.SIGTERM)
-            forwarded = True
+            forwarded += 1
         try:
             handle(events.get(timeout=0.2))
         except queue.Empty:
@@ -182,22 +206,34 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
                 if i in results:
                     continue
                 if number in started:
-                    error = f"its worker process died (exit code {exit_codes.get(started[number])})"
-                    mark_failed(jobs[i], error)
+                    status = mark_dead(jobs[i], f"its worker process died (exit code "
+                                                f"{exit_codes.get(started[number])})")
+                    results[i] = Outcome(jobs[i], status, read_error(jobs[i]))
                 else:
-                    error = "not run: the worker processes died"
-                results[i] = Outcome(jobs[i], "failed", error)
+                    results[i] = Outcome(jobs[i], "failed", "not run: the worker processes died")
     return [results[i] for i in sorted(results)]
 
 
-def mark_failed(job: Job, error: str) -> None:
-    """Record in a run's JSON that it failed without ending itself (its process was killed)."""
+def mark_dead(job: Job, error: str) -> str:
+    """Record in a run's JSON that its process was killed: ``interrupted`` (resumable) when it has a
+    checkpoint, else ``failed``. Returns the status."""
+    status = "interrupted" if job.files.checkpoint.exists() else "failed"
     try:
         info = json.loads(job.files.json.read_text())
     except (OSError, ValueError):
-        return
-    info.update(status="failed", error=error, end_time=now())
+        return status
+    if status == "interrupted":
+        error += "; the same command resumes it from its last checkpoint"
+    info.update(status=status, error=error, end_time=now())
     write_json(job.files.json, info)
+    return status
+
+
+def read_error(job: Job) -> str | None:
+    try:
+        return json.loads(job.files.json.read_text()).get("error")
+    except (OSError, ValueError):
+        return None
 
 
 def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) -> int:
@@ -205,36 +241,54 @@ def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) ->
     for o in outcomes:
         if o.status == "failed":
             print(f"{o.job.describe()}: failed: {o.error} (details in {o.job.files.json})", file=sys.stderr)
+        elif o.status == "interrupted" and o.error:  # its process was killed; it has a checkpoint
+            print(f"{o.job.describe()}: interrupted: {o.error}", file=sys.stderr)
         elif o.status == "interrupted":
             print(f"{o.job.describe()}: interrupted at {o.job.files.csv}; run the same command again "
                   "to resume", file=sys.stderr)
-    if interrupted or any(o.status == "interrupted" for o in outcomes):
+    if signum is not None or interrupted:
         return 128 + (signum or signal.SIGINT)
-    return EXIT_FAILED if any(o.status == "failed" for o in outcomes) else 0
+    return EXIT_FAILED if any(o.status != "completed" for o in outcomes) else 0
 
 
 def launch(jobs: list[Job], args: argparse.Namespace, parser: argparse.ArgumentParser,
-           runner: JobRunner | None = None) -> int:
-    """Plan ``jobs`` (skip, resume, refuse to overwrite), run them, and return the exit status.
+           runner: JobRunner | None = None, prepare: Callable[[], None] | None = None) -> int:
+    """Lock the runs, plan them (skip, resume, refuse to overwrite or to touch a live run), run them,
+    and return the exit status.
 
-    ``runner`` executes the jobs to run; by default ``run_jobs`` with ``--workers`` processes."""
-    todo, notes, error = plan(jobs, args.force)
-    if error:
-        parser.error(error)
-    for note in notes:
-        print(note, file=sys.stderr)
-    if args.force:
-        for job in todo:
-            job.files.remove()
-    if not todo:
-        return 0
-    stop = StopFlag()
-    stop.install()
+    ``runner`` executes the jobs to run; by default ``run_jobs`` with ``--workers`` processes.
+    ``prepare`` is called once the plan stands, before anything is removed or run."""
+    locks = RunLocks()
     try:
-        if runner is None:
-            outcomes = run_jobs(todo, args.workers, args.quiet, stop)
-        else:
-            outcomes = runner(todo, stop)
+        try:
+            for job in jobs:
+                locks.acquire(job.files, job.describe())
+        except LiveRunError as exc:
+            parser.error(str(exc))
+        planned = plan(jobs, args.force)
+        if planned.error:
+            parser.error(planned.error)
+        running = {id(job) for job in planned.todo}
+        for job in jobs:
+            if id(job) not in running:
+                locks.release(job.files)
+        for note in planned.notes:
+            print(note, file=sys.stderr)
+        if prepare is not None:
+            prepare()
+        for job in planned.fresh:
+            job.files.remove()
+        if not planned.todo:
+            return 0
+        stop = StopFlag()
+        stop.install()
+        try:
+            if runner is None:
+                outcomes = run_jobs(planned.todo, args.workers, args.quiet, stop)
+            else:
+                outcomes = runner(planned.todo, stop)
+        finally:
+            stop.restore()
+        return summarize(outcomes, interrupted=len(outcomes) < len(planned.todo), signum=stop.signal)
     finally:
-        stop.restore()
-    return summarize(outcomes, interrupted=len(outcomes) < len(todo), signum=stop.signal)
+        locks.release_all()

@@ -6,6 +6,7 @@ import gzip
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import cli
@@ -40,6 +41,7 @@ def make_runs(script, results: Path, *flags: str, should_stop=lambda: False) -> 
     args = parser.parse_args([*flags, "--results-dir", str(results)])
     runs = engine.Runs(parser.jobs(script.train, args), should_stop, lambda steps, returns: None)
     runs.start()
+    runs.track()  # the test's policy learns nothing: a checkpoint holds only the random streams
     return runs
 
 
@@ -74,3 +76,21 @@ def write_run(root, algorithm, seed, returns, total_steps, status="completed", g
     info = {"status": status, "config": {"total_steps": total_steps}, "env_steps": steps}
     (folder / f"seed_{seed}.json").write_text(json.dumps(info))
     return folder
+
+
+def start(script: str, results: Path, *extra: str, new_session: bool = False) -> subprocess.Popen:
+    """``python <script> --results-dir results --quiet extra...`` in the background. With
+    ``new_session``, in a process group of its own (to signal it and its workers, as a terminal does)."""
+    return subprocess.Popen([sys.executable, str(ROOT / script), "--results-dir", str(results), "--quiet",
+                             *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=new_session)
+
+
+def wait_for_rows(csv_paths: list[Path], rows: int, timeout: float = 120) -> None:
+    """Until every CSV has more than ``rows`` lines (a header and ``rows`` episodes)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if all(p.exists() and p.read_text().count("\n") > rows for p in csv_paths):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no {rows} rows in {csv_paths} after {timeout} s")

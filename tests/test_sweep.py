@@ -61,24 +61,60 @@ def require_ray() -> None:
         pytest.importorskip("ray")
 
 
-def test_ray_local_gives_the_same_rows(local_sweep, tmp_path):
+SLOW_GRID = ["a2c", "--grid", "lr=5e-4,1e-3", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "2",
+             "--total-steps", "1500", "--quiet"]  # each batch of two runs takes about 3 s, asleep
+
+
+def ray_tasks_on(node) -> list[int]:
+    """The processes of ``node`` (a ``ray.cluster_utils`` node) that run a sweep's task."""
+    raylet = node.all_processes["raylet"][0].process.pid
+    table = subprocess.run(["ps", "-eo", "pid=,ppid=,args="], capture_output=True, text=True).stdout
+    return [int(pid) for pid, ppid, args in (line.split(None, 2) for line in table.splitlines())
+            if int(ppid) == raylet and args.startswith("ray::run_remote")]
+
+
+def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_path):
+    """A real two-node cluster (two raylets and object stores, on this machine). One batch runs on
+    each node; the worker node is killed while its task runs, Ray reruns that task on the head, and
+    every run's rows are those of the same sweep run locally."""
     require_ray()
-    result = run_script("sweep.py", *GRID, "--results-dir", str(tmp_path), "--ray", "local", "--workers", "2",
-                        timeout=600)
-    assert result.returncode == 0, result.stderr
-    assert sweep_rows(tmp_path) == sweep_rows(local_sweep)
-    info = read_json(tmp_path / "sweeps/a2c_entropy-entropy_coef/CartPole-v1/entropy_coef=0/seed_42.json")
-    assert info["status"] == "completed"
-    numerics = info["numerics"]  # the Ray task's process was pinned too, through its runtime env
-    assert numerics["pinned"] and numerics["loaded_before_pinning"] == []
-    assert (numerics["torch_capability"], numerics["mkl_branch"], numerics["openblas_core"]) == \
-        ("AVX2", "COMPATIBLE", "Nehalem")
-    assert not list(tmp_path.rglob("*.tmp"))
+    from ray.cluster_utils import Cluster
+
+    assert sweep.main([*SLOW_GRID, "--results-dir", str(tmp_path / "local"), "--workers", "2"]) == 0
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        worker = cluster.add_node(num_cpus=1)
+        command = [sys.executable, str(ROOT / "sweep.py"), *SLOW_GRID, "--ray", cluster.address,
+                   "--results-dir", str(tmp_path / "ray")]
+        proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 300
+        while not ray_tasks_on(worker) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert ray_tasks_on(worker), "no task ever ran on the worker node"
+        cluster.remove_node(worker, allow_graceful=False)
+        proc.wait(timeout=300)
+        assert proc.returncode == 0, proc.stderr.read()
+    finally:
+        cluster.shutdown()
+    root = tmp_path / "ray" / "sweeps" / "a2c-lr" / "tests.slow_env:SlowCartPole-v0"
+    local = tmp_path / "local" / "sweeps" / "a2c-lr" / "tests.slow_env:SlowCartPole-v0"
+    for setting in ("lr=5e-4", "lr=1e-3"):
+        for seed in (42, 43):
+            info = read_json(root / setting / f"seed_{seed}.json")
+            assert info["status"] == "completed" and info["ray"]["node_id"] != worker.node_id
+            assert info["config"]["results_dir"] == str(tmp_path / "ray" / "sweeps" / "a2c-lr")
+            numerics = info["numerics"]  # the Ray task's process was pinned too, through its runtime env
+            assert numerics["pinned"] and numerics["loaded_before_pinning"] == []
+            assert (numerics["torch_capability"], numerics["mkl_branch"], numerics["openblas_core"]) == \
+                ("AVX2", "COMPATIBLE", "Nehalem")
+            assert without_wall_time(read_rows(root / setting / f"seed_{seed}.csv")) == \
+                without_wall_time(read_rows(local / setting / f"seed_{seed}.csv"))
+    assert not list((tmp_path / "ray").rglob("*.tmp")) and not list((tmp_path / "ray").rglob("*.ckpt"))
 
 
 def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path):
     require_ray()
-    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "60000", "--quiet"]
+    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "30000", "--quiet"]
     node = tmp_path / "node"  # the Ray tasks' temporary folders, where runs write until they end
     node.mkdir()
     env = {**os.environ, "TMPDIR": str(node), "RAY_TMPDIR": "/tmp"}
@@ -101,7 +137,7 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         info = read_json(root / setting / "seed_42.json")
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         rows = read_rows(root / setting / "seed_42.csv")
-        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 60000
+        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 30000
     # the same command resumes on Ray; the rows are those of a local sweep never interrupted
     resumed = run_script("sweep.py", *flags, "--ray", "local", "--workers", "2",
                          "--results-dir", str(tmp_path / "ray"), timeout=600)

@@ -1,0 +1,173 @@
+"""Runs that lose at most a checkpoint's worth to a kill, a second command that never touches a live
+run, a second Ctrl-C, and faults while a run starts or finishes: through the command line, with
+real signals and real second processes."""
+
+import json
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+import torch
+from helpers import read_json, read_rows, run_in_process, run_script, start, wait_for_rows, without_wall_time
+
+import a2c
+import dqn
+
+KILLABLE = {  # script: (module, results folder, flags)
+    "a2c.py": (a2c, "a2c", ["--total-steps", "15000"]),
+    "dqn.py": (dqn, "dqn_replay_target", ["--total-steps", "6000", "--learning-starts", "500",
+                                          "--train-freq", "4", "--target-update", "100"]),
+}
+
+
+def rows_of(folder: Path, seeds) -> dict:
+    return {seed: without_wall_time(read_rows(folder / f"seed_{seed}.csv")) for seed in seeds}
+
+
+def uninterrupted_rows(module, results: Path, name: str, *flags: str) -> dict:
+    assert run_in_process(module, "--results-dir", str(results), "--quiet", *flags) == 0
+    return rows_of(results / "CartPole-v1" / name, (3, 4))
+
+
+@pytest.mark.parametrize("script", KILLABLE)
+def test_a_killed_command_resumes_from_its_last_checkpoint_with_the_same_rows(tmp_path, script):
+    module, name, steps = KILLABLE[script]
+    flags = [*steps, "--runs", "2", "--seed", "3", "--workers", "1", "--checkpoint-every", "0.05"]
+    folder = tmp_path / "a" / "CartPole-v1" / name
+    proc = start(script, tmp_path / "a", *flags)
+    wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 100)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    for seed in (3, 4):  # what a killed process leaves: a run that says running, and a checkpoint
+        assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
+        assert (folder / f"seed_{seed}.ckpt").exists()
+    resumed = run_script(script, "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
+    assert resumed.returncode == 0, resumed.stderr
+    assert resumed.stderr.count("left by a process that was killed") == 2, resumed.stderr
+    for seed in (3, 4):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "completed" and len(info["resumed_at_episode"]) == 1
+        assert info["resumed_at_episode"][0] > 0  # from a periodic checkpoint, not from the start
+        assert not list(folder.glob("*.lock"))
+    assert rows_of(folder, (3, 4)) == uninterrupted_rows(module, tmp_path / "b", name, *flags)
+
+
+def worker_pids(proc: subprocess.Popen) -> list[int]:
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    return [int(pid) for pid in children
+            if "multiprocessing" in Path(f"/proc/{pid}/cmdline").read_text()
+            and "resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_text()]
+
+
+def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path):
+    flags = ["--total-steps", "15000", "--runs", "2", "--seed", "3", "--workers", "2",
+             "--checkpoint-every", "0.05"]
+    folder = tmp_path / "a" / "CartPole-v1" / "a2c"
+    proc = start("a2c.py", tmp_path / "a", *flags)
+    wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 20)
+    pids = worker_pids(proc)
+    assert len(pids) == 2, pids
+    os.kill(pids[0], signal.SIGKILL)
+    proc.wait(timeout=120)
+    stderr = proc.stderr.read()
+    assert proc.returncode == 1, stderr
+    assert "worker process died (exit code -9)" in stderr and "resumes it from its last checkpoint" in stderr
+    statuses = sorted(read_json(folder / f"seed_{seed}.json")["status"] for seed in (3, 4))
+    assert statuses == ["completed", "interrupted"]
+    again = run_script("a2c.py", "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
+    assert again.returncode == 0 and "resuming" in again.stderr, again.stderr
+    assert rows_of(folder, (3, 4)) == uninterrupted_rows(a2c, tmp_path / "b", "a2c", *flags)
+
+
+def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path):
+    flags = ["--total-steps", "1000000", "--runs", "2", "--workers", "2"]
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    proc = start("a2c.py", tmp_path, *flags)
+    csv = folder / "seed_42.csv"
+    wait_for_rows([csv, folder / "seed_43.csv"], 20)
+    inode, first_rows = csv.stat().st_ino, read_rows(csv)[:20]
+    for extra in ([], ["--force"]):
+        second = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags, *extra)
+        lines = second.stderr.strip().splitlines()
+        assert second.returncode == 2 and len(lines) == 1, second.stderr
+        assert "a2c seed 42 is live in process" in lines[0] and str(proc.pid) in lines[0]
+    assert csv.stat().st_ino == inode and read_rows(csv)[:20] == first_rows  # not removed nor rewritten
+    assert read_json(folder / "seed_42.json")["status"] == "running"
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130
+    assert [read_json(folder / f"seed_{s}.json")["status"] for s in (42, 43)] == ["interrupted"] * 2
+    assert len(read_rows(csv)) > 20 and not list(folder.glob("*.lock"))
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
+    """Each episode of SlowCartPole takes seconds: the first Ctrl-C waits for its end, the second
+    does not. Ctrl-C reaches the whole process group, as from a terminal."""
+    env_id = "tests.slow_env:SlowCartPole-v0"
+    proc = start("a2c.py", tmp_path, "--env-id", env_id, "--total-steps", "100000", "--runs", "2",
+                 "--workers", workers, new_session=True)
+    folder = tmp_path / env_id / "a2c"
+    csvs = [folder / "seed_42.csv", folder / "seed_43.csv"]
+    wait_for_rows(csvs, 1)
+    os.killpg(proc.pid, signal.SIGINT)
+    with pytest.raises(subprocess.TimeoutExpired):  # it waits for the episodes to end
+        proc.wait(timeout=0.5)
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=60) == 130, proc.stderr.read()
+    for seed, csv in zip((42, 43), csvs, strict=True):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "interrupted" and (folder / f"seed_{seed}.ckpt").exists()
+        assert csv.read_text().endswith("\n")
+        rows = read_rows(csv)  # it ended within an episode: the JSON counts the rows before it
+        assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path, damage):
+    flags = ["--total-steps", "2000", "--runs", "2", "--results-dir", str(tmp_path), "--quiet"]
+    assert run_in_process(a2c, *flags) == 0
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    info = read_json(folder / "seed_42.json")
+    info["status"] = "interrupted"
+    (folder / "seed_42.json").write_text(json.dumps(info))
+    checkpoint = folder / "seed_42.ckpt"
+    if damage == "garbage":
+        checkpoint.write_bytes(b"not a checkpoint")
+    else:
+        torch.save({"objects": list(range(10000))}, checkpoint)
+        checkpoint.write_bytes(checkpoint.read_bytes()[:1000])
+    result = run_script("a2c.py", *flags)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    failed = [line for line in lines if "failed" in line]
+    assert len(failed) == 1 and f"cannot resume from {checkpoint}" in failed[0], lines
+    after = read_json(folder / "seed_42.json")
+    assert after["status"] == "failed" and str(checkpoint) in after["error"]
+    assert read_json(folder / "seed_43.json")["status"] == "completed"
+
+
+def test_a_full_disk_at_start_leaves_no_run_saying_running(tmp_path):
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    folder.mkdir(parents=True)
+    (folder / "seed_42.json.tmp").symlink_to("/dev/full")  # every write to it: no space left
+    result = run_script("a2c.py", "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
+                        "--quiet")
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert "seed_42.json.tmp: No space left on device" in result.stderr
+    assert not (folder / "seed_42.json").exists()
+
+
+def test_a_full_disk_at_the_finish_fails_the_run_and_keeps_its_rows(tmp_path):
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    folder.mkdir(parents=True)
+    (folder / "seed_42.csv.gz.tmp").symlink_to("/dev/full")
+    result = run_script("a2c.py", "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
+                        "--quiet", "--gzip")
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "seed_42.csv.gz.tmp: No space left on device" in result.stderr
+    info = read_json(folder / "seed_42.json")
+    assert info["status"] == "failed" and "No space left on device" in info["error"]
+    assert len(read_rows(folder / "seed_42.csv")) == info["episodes"] > 0
