@@ -47,8 +47,8 @@ OnEnd = Callable[[int, str, "str | None"], None]  # (job index, status, error) w
 
 
 class StopNow(BaseException):
-    """A second stop signal: the runs end at once, their CSVs whole, resumable from their last
-    checkpoint (raised by the signal handler, so not an ``Exception``)."""
+    """A second stop signal (``should_stop.now``): the runs end at once, between two steps, their
+    CSVs whole, resumable from their last checkpoint. Not an ``Exception``: a script lets it pass."""
 
 
 def versions() -> dict:
@@ -69,6 +69,7 @@ class Runs:
                  on_end: OnEnd | None = None) -> None:
         self.jobs, self.size = jobs, len(jobs)
         self._should_stop, self._report, self._on_end = should_stop, report, on_end
+        self._stop_now = should_stop if hasattr(should_stop, "now") else None  # says: end at once
         self.args = SimpleNamespace(**{name: np.array([getattr(j.args, name) for j in jobs])
                                        for name in vars(jobs[0].args) if name not in RUN_FLAGS})
         self.envs = [gym.make(j.args.env_id) for j in jobs]
@@ -163,6 +164,7 @@ class Runs:
         """One environment step of every run whose episode is under way (``stepped`` says which),
         with its action from ``actions (R,)``. Returns ``next_obs (R, obs_dim)``, ``rewards (R,)``,
         ``terminated (R,)`` and ``truncated (R,)``; rows of runs that did not step are zeros."""
+        self._check_stop_now()
         next_obs = np.zeros_like(self._obs)
         rewards = np.zeros(self.size)
         terminated, truncated = np.zeros(self.size, dtype=bool), np.zeros(self.size, dtype=bool)
@@ -299,6 +301,10 @@ class Runs:
         self._stopped = self._stopped or self._should_stop()
         return self._stopped
 
+    def _check_stop_now(self) -> None:
+        if self._stop_now is not None and self._stop_now.now:
+            raise StopNow
+
     def _runs_to_continue(self) -> list[int]:
         return [] if self._stop_requested() else [k for k in range(self.size) if self.status[k] == "running"]
 
@@ -328,6 +334,7 @@ class Runs:
         stepping, t, envs, returns = list(runs), 0, self.envs, self._return
         with np.errstate(over="ignore", invalid="ignore"):  # a diverged run fails after its episode
             while stepping:
+                self._check_stop_now()
                 if t % NOISE_BLOCK == 0:
                     for k in stepping:  # Gumbel-max: argmax(logits + g) samples Categorical(logits)
                         noise[k] = self.rngs[k].gumbel(size=(NOISE_BLOCK, self.n_actions))

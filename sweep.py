@@ -156,7 +156,7 @@ class Coordinator:
 
 
 class RemoteStop:
-    """``should_stop`` of a run on Ray: asks the coordinator, at most once a second."""
+    """``should_stop`` of a run on Ray: asks the coordinator, at most four times a second."""
 
     def __init__(self, coordinator) -> None:
         self.coordinator, self.asked, self.stop = coordinator, 0.0, False
@@ -164,7 +164,7 @@ class RemoteStop:
     def __call__(self) -> bool:
         import ray
 
-        if not self.stop and time.monotonic() - self.asked > 1.0:
+        if not self.stop and time.monotonic() - self.asked > 0.25:
             self.stop = ray.get(self.coordinator.stop_requested.remote())
             self.asked = time.monotonic()
         return self.stop
@@ -244,6 +244,10 @@ def ray_runner(address: str, cpus: int, quiet: bool) -> workers.JobRunner:
                 if stop() and not forwarded:
                     coordinator.request_stop.remote()
                     forwarded = True
+                if stop.count >= 2:  # a second signal: end now; the tasks' runs keep the files they had here
+                    for ref in pending:
+                        ray.cancel(ref, force=True)
+                    break
                 done, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.5)
                 for steps, returns in ray.get(coordinator.drain.remote()):
                     progress.advance(steps, returns)

@@ -11,8 +11,7 @@ import queue
 import signal
 import sys
 from collections import deque
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,16 +55,16 @@ class Progress:
 
 
 class StopFlag:
-    """Set by SIGINT or SIGTERM; the runs check it between episodes. The handler only records the
-    signal, and whoever runs the jobs forwards the stop. A second signal, while ``abortable``, raises
-    ``engine.StopNow`` to end at once. With ``parent``, the flag is also set when that process is gone
-    (a worker whose command was killed). ``restore`` puts the previous handlers back."""
+    """Set by SIGINT or SIGTERM; the runs check it between episodes, and ``now`` (a second signal,
+    to end at once) between steps. The handler only records the signal, and whoever runs the jobs
+    forwards the stop. With ``parent``, the flag is also set when that process is gone (a worker
+    whose command was killed). ``restore`` puts the previous handlers back."""
 
     def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM),
                  parent: int | None = None) -> None:
         self.signal: int | None = None  # the first one
         self.count = 0
-        self._signals, self._parent, self._abortable = signals, parent, False
+        self._signals, self._parent = signals, parent
         self._previous: dict[int, object] = {}
 
     def install(self) -> None:
@@ -79,20 +78,14 @@ class StopFlag:
             signal.signal(sig, handler)
         self._previous = {}
 
-    @contextmanager
-    def abortable(self) -> Iterator[None]:
-        """While training: a second signal ends the runs at once (``engine.StopNow``)."""
-        self._abortable = True
-        try:
-            yield
-        finally:
-            self._abortable = False
-
     def _handle(self, signum: int, _frame) -> None:
         self.signal = self.signal or signum
         self.count += 1
-        if self.count == 2 and self._abortable:
-            raise engine.StopNow
+
+    @property
+    def now(self) -> bool:
+        """A second signal came: end the runs at once, within their episodes."""
+        return self.count >= 2
 
     def __call__(self) -> bool:
         if self.signal is None and self._parent is not None and os.getppid() != self._parent:
@@ -128,8 +121,7 @@ def _worker(tasks: mp.Queue, events: mp.Queue) -> None:
         def on_end(k: int, status: str, error: str | None, indices=indices) -> None:
             events.put(("end", indices[k], status, error))
 
-        with stop.abortable():
-            engine.execute(jobs, stop, report, on_end)
+        engine.execute(jobs, stop, report, on_end)
 
 
 def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag,
@@ -149,8 +141,7 @@ def run_jobs(jobs: list[Job], workers: int, quiet: bool, stop: StopFlag,
                     outcomes[indices[k]] = Outcome(jobs[indices[k]], status, error)
                     progress.run_finished()
 
-                with stop.abortable():
-                    engine.execute([jobs[i] for i in indices], stop, progress.advance, on_end)
+                engine.execute([jobs[i] for i in indices], stop, progress.advance, on_end)
             return [outcomes[i] for i in sorted(outcomes)]
         return _run_in_processes(jobs, tasks, min(workers, len(tasks)), stop, progress)
     finally:

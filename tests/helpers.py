@@ -94,3 +94,11 @@ def wait_for_rows(csv_paths: list[Path], rows: int, timeout: float = 120) -> Non
             return
         time.sleep(0.05)
     raise AssertionError(f"no {rows} rows in {csv_paths} after {timeout} s")
+
+
+def stop(proc: subprocess.Popen, sig: int) -> int:
+    """Send ``sig``; the exit status. (How soon it stops is not timed: the runs' counters show that
+    they stopped early, at an episode's end.)"""
+    proc.send_signal(sig)
+    proc.wait(timeout=120)
+    return proc.returncode

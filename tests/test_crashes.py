@@ -10,7 +10,16 @@ from pathlib import Path
 
 import pytest
 import torch
-from helpers import read_json, read_rows, run_in_process, run_script, start, wait_for_rows, without_wall_time
+from helpers import (
+    read_json,
+    read_rows,
+    run_in_process,
+    run_script,
+    start,
+    stop,
+    wait_for_rows,
+    without_wall_time,
+)
 
 import a2c
 import dqn
@@ -22,28 +31,73 @@ KILLABLE = {  # script: (module, results folder, flags)
 }
 
 
-def rows_of(folder: Path, seeds) -> dict:
+BATCH = ["--runs", "2", "--seed", "3", "--workers", "1"]
+
+
+def rows_of(folder: Path, seeds=(3, 4)) -> dict:
     return {seed: without_wall_time(read_rows(folder / f"seed_{seed}.csv")) for seed in seeds}
 
 
-def uninterrupted_rows(module, results: Path, name: str, *flags: str) -> dict:
-    assert run_in_process(module, "--results-dir", str(results), "--quiet", *flags) == 0
-    return rows_of(results / "CartPole-v1" / name, (3, 4))
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """The rows of each script's batch (``KILLABLE``, ``BATCH``) never interrupted, made once."""
+    made = {}
+
+    def rows(script: str) -> dict:
+        if script not in made:
+            module, name, steps = KILLABLE[script]
+            results = tmp_path_factory.mktemp("uninterrupted")
+            assert run_in_process(module, "--results-dir", str(results), "--quiet", *steps, *BATCH) == 0
+            made[script] = rows_of(results / "CartPole-v1" / name)
+        return made[script]
+
+    return rows
 
 
 @pytest.mark.parametrize("script", KILLABLE)
-def test_a_killed_command_resumes_from_its_last_checkpoint_with_the_same_rows(tmp_path, script):
-    module, name, steps = KILLABLE[script]
-    flags = [*steps, "--runs", "2", "--seed", "3", "--workers", "1", "--checkpoint-every", "0.05"]
-    folder = tmp_path / "a" / "CartPole-v1" / name
-    proc = start(script, tmp_path / "a", *flags)
+def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script, uninterrupted):
+    """A batch of two runs interrupted together; the same command resumes both, and their rows are
+    those of runs never interrupted. DQN's replay buffers and target networks are restored too."""
+    _, name, steps = KILLABLE[script]
+    flags = [*steps, *BATCH]
+    folder = tmp_path / "CartPole-v1" / name
+    csvs = [folder / "seed_3.csv", folder / "seed_4.csv"]
+    proc = start(script, tmp_path, *flags)
+    wait_for_rows(csvs, 100)
+    assert stop(proc, signal.SIGINT) == 130, proc.stderr.read()
+    interrupted_at = []
+    for seed, path in zip((3, 4), csvs, strict=True):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "interrupted" and (folder / f"seed_{seed}.ckpt").exists()
+        assert path.read_text().endswith("\n")  # whole lines only
+        rows = read_rows(path)
+        assert len(rows) == info["episodes"] >= 100
+        assert int(rows[-1]["env_steps"]) == info["env_steps"] < int(steps[1])
+        interrupted_at.append(len(rows))
+    # the same command again continues from the last finished episodes ...
+    resumed = run_script(script, "--results-dir", str(tmp_path), "--quiet", *flags)
+    assert resumed.returncode == 0 and "resuming" in resumed.stderr
+    for seed, episodes in zip((3, 4), interrupted_at, strict=True):
+        info = read_json(folder / f"seed_{seed}.json")
+        assert info["status"] == "completed" and info["resumed_at_episode"] == [episodes]
+        assert not (folder / f"seed_{seed}.ckpt").exists()
+    # ... and writes exactly the rows of runs that were never interrupted
+    assert rows_of(folder) == uninterrupted(script)
+
+
+@pytest.mark.parametrize("script", KILLABLE)
+def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, script, uninterrupted):
+    _, name, steps = KILLABLE[script]
+    flags = [*steps, *BATCH, "--checkpoint-every", "0.05"]
+    folder = tmp_path / "CartPole-v1" / name
+    proc = start(script, tmp_path, *flags)
     wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 100)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     for seed in (3, 4):  # what a killed process leaves: a run that says running, and a checkpoint
         assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
         assert (folder / f"seed_{seed}.ckpt").exists()
-    resumed = run_script(script, "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
+    resumed = run_script(script, "--results-dir", str(tmp_path), "--quiet", *flags)
     assert resumed.returncode == 0, resumed.stderr
     assert resumed.stderr.count("left by a process that was killed") == 2, resumed.stderr
     for seed in (3, 4):
@@ -51,7 +105,7 @@ def test_a_killed_command_resumes_from_its_last_checkpoint_with_the_same_rows(tm
         assert info["status"] == "completed" and len(info["resumed_at_episode"]) == 1
         assert info["resumed_at_episode"][0] > 0  # from a periodic checkpoint, not from the start
         assert not list(folder.glob("*.lock"))
-    assert rows_of(folder, (3, 4)) == uninterrupted_rows(module, tmp_path / "b", name, *flags)
+    assert rows_of(folder) == uninterrupted(script)
 
 
 def worker_pids(proc: subprocess.Popen) -> list[int]:
@@ -61,11 +115,10 @@ def worker_pids(proc: subprocess.Popen) -> list[int]:
             and "resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_text()]
 
 
-def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path):
-    flags = ["--total-steps", "15000", "--runs", "2", "--seed", "3", "--workers", "2",
-             "--checkpoint-every", "0.05"]
-    folder = tmp_path / "a" / "CartPole-v1" / "a2c"
-    proc = start("a2c.py", tmp_path / "a", *flags)
+def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path, uninterrupted):
+    flags = [*KILLABLE["a2c.py"][2], *BATCH[:-1], "2", "--checkpoint-every", "0.05"]  # two workers
+    folder = tmp_path / "CartPole-v1" / "a2c"
+    proc = start("a2c.py", tmp_path, *flags)
     wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 20)
     pids = worker_pids(proc)
     assert len(pids) == 2, pids
@@ -76,23 +129,25 @@ def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_pa
     assert "worker process died (exit code -9)" in stderr and "resumes it from its last checkpoint" in stderr
     statuses = sorted(read_json(folder / f"seed_{seed}.json")["status"] for seed in (3, 4))
     assert statuses == ["completed", "interrupted"]
-    again = run_script("a2c.py", "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
+    again = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)
     assert again.returncode == 0 and "resuming" in again.stderr, again.stderr
-    assert rows_of(folder, (3, 4)) == uninterrupted_rows(a2c, tmp_path / "b", "a2c", *flags)
+    assert rows_of(folder) == uninterrupted("a2c.py")
 
 
-def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path):
+def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path, capsys):
     flags = ["--total-steps", "1000000", "--runs", "2", "--workers", "2"]
     folder = tmp_path / "CartPole-v1" / "a2c"
     proc = start("a2c.py", tmp_path, *flags)
     csv = folder / "seed_42.csv"
     wait_for_rows([csv, folder / "seed_43.csv"], 20)
     inode, first_rows = csv.stat().st_ino, read_rows(csv)[:20]
-    for extra in ([], ["--force"]):
-        second = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags, *extra)
-        lines = second.stderr.strip().splitlines()
-        assert second.returncode == 2 and len(lines) == 1, second.stderr
-        assert "a2c seed 42 is live in process" in lines[0] and str(proc.pid) in lines[0]
+    second = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)  # a real second process
+    lines = second.stderr.strip().splitlines()
+    assert second.returncode == 2 and len(lines) == 1, second.stderr
+    assert f"a2c seed 42 is live in process {proc.pid} " in lines[0]
+    assert run_in_process(a2c, "--results-dir", str(tmp_path), "--quiet", *flags, "--force") == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"a2c seed 42 is live in process {proc.pid} " in lines[0], lines
     assert csv.stat().st_ino == inode and read_rows(csv)[:20] == first_rows  # not removed nor rewritten
     assert read_json(folder / "seed_42.json")["status"] == "running"
     proc.send_signal(signal.SIGINT)

@@ -231,7 +231,7 @@ def test_smoke_run_of_each_variant(tmp_path, variant):
 
 def test_dqn_with_replay_and_target_network_learns_clearly_above_random(tmp_path):
     """A random policy lasts about 22 steps on CartPole; this short run reaches far more."""
-    status = run_in_process(dqn, "--total-steps", "30000", "--learning-starts", "1000", "--train-freq", "4",
+    status = run_in_process(dqn, "--total-steps", "20000", "--learning-starts", "500", "--train-freq", "4",
                             "--exploration-fraction", "0.3", "--lr", "1e-3", "--runs", "1",
                             "--results-dir", str(tmp_path), "--quiet")
     assert status == 0

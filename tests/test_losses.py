@@ -127,3 +127,16 @@ def test_padded_steps_count_for_nothing(module):
         grads_alone = torch.autograd.grad(alone[0].sum(), list(single[0].parameters()))
         for g, a in zip(grads, grads_alone, strict=True):
             torch.testing.assert_close(g[r], a[0], rtol=1e-4, atol=1e-5)
+
+
+def test_reinforce_on_a_truncated_episode_weighs_by_the_rewards_seen():
+    """No critic, so nothing to bootstrap: a time limit's cut gives the same loss as a terminal state,
+    and the weights are the reward-to-go of the steps taken (by hand: rewards of 1, gamma 0.9)."""
+    policy, _ = nets()
+    truncated = make_episodes((4,), terminated=False)
+    obs = truncated.observations[:, :4]
+    log_pi = torch.distributions.Categorical(logits=policy(obs)).log_prob(truncated.actions[:, :4])[0]
+    g = torch.tensor([1 + 0.9 + 0.81 + 0.729, 1 + 0.9 + 0.81, 1 + 0.9, 1.0])
+    loss = reinforce.losses(policy, truncated)[0]
+    assert loss.item() == pytest.approx(-(g * log_pi).sum().item(), rel=1e-5)
+    assert loss.item() == reinforce.losses(policy, make_episodes((4,), terminated=True))[0].item()

@@ -105,7 +105,7 @@ def test_missing_results_dir_is_an_error(tmp_path, capsys):
 def test_end_to_end_two_algorithms_then_plot(tmp_path):
     for script in ("reinforce.py", "a2c.py"):
         result = run_script(script, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
-                            "--quiet", "--gzip")
+                            "--quiet", "--gzip", "--workers", "1")
         assert result.returncode == 0, result.stderr
     result = run_script("plot_results.py", "--results-dir", str(tmp_path))
     assert result.returncode == 0, result.stderr
@@ -187,3 +187,16 @@ def test_sweeps_over_different_flags_are_refused(tmp_path, capsys):
     assert "same flags" in capsys.readouterr().err
     assert pr.main(["--sweep", str(tmp_path / "nowhere")]) == 1
     assert "sweep.json" in capsys.readouterr().err
+
+
+def test_runs_of_different_total_steps_are_refused_naming_them(tmp_path, capsys):
+    write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
+    write_run(tmp_path, "a2c", 1, [100.0] * 60, 6000)
+    write_run(tmp_path, "reinforce", 0, [100.0] * 30, 3000)
+    assert pr.main(["--results-dir", str(tmp_path), "--algorithms", "a2c", "reinforce"]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert "--total-steps 6000: a2c seed 0 1" in lines[0]
+    assert "--total-steps 3000: reinforce seed 0" in lines[0]
+    assert not (tmp_path / "CartPole-v1" / "figures").exists()
+    assert pr.main(["--results-dir", str(tmp_path), "--algorithms", "a2c"]) == 0  # one at a time is fine

@@ -4,12 +4,20 @@ import argparse
 import json
 import os
 import signal
-import subprocess
 from pathlib import Path
 
 import pytest
 import torch
-from helpers import read_json, read_rows, run_in_process, run_script, start, wait_for_rows, without_wall_time
+from helpers import (
+    read_json,
+    read_rows,
+    run_in_process,
+    run_script,
+    start,
+    stop,
+    wait_for_rows,
+    without_wall_time,
+)
 
 import a2c
 import a2c_entropy
@@ -18,7 +26,9 @@ import cli
 import common
 import dqn
 import engine
+import plot_results
 import reinforce
+import reproduce
 import sweep
 from runfiles import RunFileError, write_json
 
@@ -36,6 +46,7 @@ BAD_FLAGS = [
     (a2c_entropy, ["--entropy-coef", "-0.1"], "--entropy-coef"),
     (actor_critic, ["--env-id", "NoSuchEnv-v0"], "--env-id"),
     (actor_critic, ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
+    (actor_critic, ["--env-id", "no_such_module:Env-v0"], "--env-id"),  # gym.make's module:id form
     (reinforce, ["--n-step", "3"], "--n-step"),  # REINFORCE has no critic
     (dqn, ["--exploration-fraction", "0"], "--exploration-fraction"),
     (dqn, ["--end-e", "1.5"], "--end-e"),
@@ -162,57 +173,6 @@ def test_json_is_written_atomically(tmp_path, monkeypatch):
     assert json.loads(path.read_text()) == {"status": "running"}
 
 
-def stop(proc: subprocess.Popen, sig: int) -> int:
-    """Send ``sig``; the exit status. (How soon it stops is not timed: the runs' counters show that
-    they stopped early, at an episode's end.)"""
-    proc.send_signal(sig)
-    proc.wait(timeout=120)
-    return proc.returncode
-
-
-RESUMABLE = {  # script: (results folder, flags); DQN's replay buffers and target networks are restored too
-    "a2c.py": ("a2c", ["--total-steps", "15000"]),
-    "dqn.py": ("dqn_replay_target", ["--total-steps", "6000", "--learning-starts", "500",
-                                     "--train-freq", "4", "--target-update", "100"]),
-}
-
-
-@pytest.mark.parametrize("script", RESUMABLE)
-def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script):
-    """A batch of two runs interrupted together; the same command resumes both, and their rows are
-    those of runs never interrupted."""
-    name, steps = RESUMABLE[script]
-    flags = [*steps, "--runs", "2", "--seed", "3", "--workers", "1"]
-    total = int(steps[1])
-    folder = tmp_path / "a" / "CartPole-v1" / name
-    csvs = [folder / "seed_3.csv", folder / "seed_4.csv"]
-    proc = start(script, tmp_path / "a", *flags)
-    wait_for_rows(csvs, 100)
-    assert stop(proc, signal.SIGINT) == 130, proc.stderr.read()
-    interrupted_at = []
-    for seed, path in zip((3, 4), csvs, strict=True):
-        info = read_json(folder / f"seed_{seed}.json")
-        assert info["status"] == "interrupted" and (folder / f"seed_{seed}.ckpt").exists()
-        assert path.read_text().endswith("\n")  # whole lines only
-        rows = read_rows(path)
-        assert len(rows) == info["episodes"] >= 100
-        assert int(rows[-1]["env_steps"]) == info["env_steps"] < total
-        interrupted_at.append(len(rows))
-    # the same command again continues from the last finished episodes ...
-    resumed = run_script(script, "--results-dir", str(tmp_path / "a"), "--quiet", *flags)
-    assert resumed.returncode == 0 and "resuming" in resumed.stderr
-    for seed, episodes in zip((3, 4), interrupted_at, strict=True):
-        info = read_json(folder / f"seed_{seed}.json")
-        assert info["status"] == "completed" and info["resumed_at_episode"] == [episodes]
-        assert not (folder / f"seed_{seed}.ckpt").exists()
-    # ... and writes exactly the rows of runs that were never interrupted
-    assert run_in_process(dqn if script == "dqn.py" else a2c, "--results-dir", str(tmp_path / "b"),
-                          "--quiet", *flags) == 0
-    for seed in (3, 4):
-        assert without_wall_time(read_rows(folder / f"seed_{seed}.csv")) == without_wall_time(
-            read_rows(tmp_path / "b" / "CartPole-v1" / name / f"seed_{seed}.csv"))
-
-
 def test_sigterm_stops_every_worker_and_each_run_says_so(tmp_path):
     folder = tmp_path / "CartPole-v1" / "actor_critic"
     proc = start("actor_critic.py", tmp_path, "--total-steps", "1000000", "--runs", "3", "--workers", "2")
@@ -231,3 +191,67 @@ def test_checked_flag_types_reject_what_they_should():
     assert cli.unit_interval("1") == 1.0
     with pytest.raises(argparse.ArgumentTypeError):
         cli.positive_float("nan")
+
+
+def test_each_help_shows_each_default_once():
+    parsers = [m.parser() for m in (reinforce, actor_critic, a2c, a2c_entropy, dqn)]
+    parsers += [sweep.build_parser(), plot_results.build_parser(), reproduce.build_parser()]
+    for parser in parsers:
+        for action in parser._actions:
+            text = parser.formatter_class(parser.prog)._expand_help(action) if action.help else ""
+            assert text.count("default") <= 1 and "default: None" not in text, (parser.prog, text)
+
+
+def test_launch_puts_the_signal_handlers_back(tmp_path):
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    assert small_run(tmp_path) == 0
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def a_train(**fault):
+    """A REINFORCE-like loop with one fault: no track(), a missing log, changed metrics, an early end."""
+
+    def train(runs: engine.Runs) -> None:
+        policy = common.policy_network(runs.obs_dim, runs.n_actions, 8, runs.init_generators())
+        if not fault.get("untracked"):
+            runs.track(policy=policy)
+        for episodes in runs.episodes(policy):
+            if fault.get("stop_at") == runs.episode[0]:
+                return
+            if fault.get("unlogged") == runs.episode[0]:
+                continue
+            name = "other" if fault.get("renamed") == runs.episode[0] else "loss"
+            runs.log(episodes.members, **{name: [0.0] * len(episodes.members)})
+
+    return train
+
+
+@pytest.mark.parametrize("fault, error", [
+    ({"untracked": True}, "the script must call runs.track() before it steps the runs"),
+    ({"unlogged": 3}, "the training loop must log every episode of every run"),
+    ({"renamed": 3}, "logged metrics ('other',), expected ('loss',)"),
+    ({"stop_at": 3}, "the training loop ended before the run's --total-steps"),
+])
+def test_the_contract_of_runs_log_and_track(tmp_path, fault, error):
+    parser = cli.build_parser("test", "")
+    args = parser.parse_args(["--total-steps", "1000", "--results-dir", str(tmp_path), "--runs", "2"])
+    ended = engine.execute(parser.jobs(a_train(**fault), args, name="faulty"), lambda: False,
+                           lambda steps, returns: None)
+    assert [status for status, _ in ended] == ["failed"] * 2
+    assert all(error in message for _, message in ended), ended
+
+
+def test_a_run_stopped_before_its_first_episode_resumes_from_its_checkpoint_at_episode_0(tmp_path):
+    parser = a2c.parser()
+    flags = ["--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path / "a"), "--quiet"]
+    jobs = parser.jobs(a2c.train, parser.parse_args(flags))
+    assert engine.execute(jobs, lambda: True, lambda steps, returns: None) == [("interrupted", None)] * 2
+    assert all(job.files.checkpoint.exists() and not read_rows(job.files.csv) for job in jobs)
+    assert run_in_process(a2c, *flags) == 0
+    assert run_in_process(a2c, *flags[:-3], "--results-dir", str(tmp_path / "b")) == 0
+    for job in jobs:
+        info = read_json(job.files.json)
+        assert info["status"] == "completed" and info["resumed_at_episode"] == [0]
+        assert job.files.csv.read_text().count("episode,") == 1  # one header
+        fresh = tmp_path / "b" / "CartPole-v1" / "a2c" / f"seed_{job.seed}.csv"
+        assert without_wall_time(read_rows(job.files.csv)) == without_wall_time(read_rows(fresh))

@@ -62,7 +62,7 @@ def require_ray() -> None:
 
 
 SLOW_GRID = ["a2c", "--grid", "lr=5e-4,1e-3", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "2",
-             "--total-steps", "1500", "--quiet"]  # each batch of two runs takes about 3 s, asleep
+             "--total-steps", "1000", "--quiet"]  # each batch of two runs takes about 2 s, asleep
 
 
 def ray_tasks_on(node) -> list[int]:
@@ -114,7 +114,7 @@ def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_p
 
 def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path):
     require_ray()
-    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "30000", "--quiet"]
+    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "20000", "--quiet"]
     node = tmp_path / "node"  # the Ray tasks' temporary folders, where runs write until they end
     node.mkdir()
     env = {**os.environ, "TMPDIR": str(node), "RAY_TMPDIR": "/tmp"}
@@ -137,13 +137,12 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         info = read_json(root / setting / "seed_42.json")
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         rows = read_rows(root / setting / "seed_42.csv")
-        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 30000
+        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 20000
     # the same command resumes on Ray; the rows are those of a local sweep never interrupted
     resumed = run_script("sweep.py", *flags, "--ray", "local", "--workers", "2",
                          "--results-dir", str(tmp_path / "ray"), timeout=600)
     assert resumed.returncode == 0 and "resuming" in resumed.stderr, resumed.stderr
-    straight = run_script("sweep.py", *flags, "--results-dir", str(tmp_path / "local"))
-    assert straight.returncode == 0, straight.stderr
+    assert sweep.main([*flags, "--results-dir", str(tmp_path / "local"), "--workers", "1"]) == 0
     for setting in ("n_step=1", "n_step=5"):
         assert read_json(root / setting / "seed_42.json")["status"] == "completed"
         assert not (root / setting / "seed_42.ckpt").exists()
