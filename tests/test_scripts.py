@@ -3,7 +3,7 @@ trains in (alone, among other seeds, with any --workers), and learning."""
 
 import numpy as np
 import pytest
-from helpers import read_json, read_rows, run_in_process, run_script, without_wall_time
+from helpers import read_json, read_rows, run_in_process, without_wall_time
 
 import a2c
 import a2c_entropy
@@ -50,9 +50,8 @@ def test_a_runs_rows_do_not_depend_on_its_batch(tmp_path, algorithm):
                           "--results-dir", str(tmp_path / "alone")) == 0
     assert run_in_process(module, *flags, "--runs", "3", "--workers", "1",
                           "--results-dir", str(tmp_path / "batch")) == 0
-    result = run_script(f"{module.__name__}.py", *flags, "--runs", "3", "--workers", "2",
-                        "--results-dir", str(tmp_path / "workers"))
-    assert result.returncode == 0, result.stderr
+    assert run_in_process(module, *flags, "--runs", "3", "--workers", "2",
+                          "--results-dir", str(tmp_path / "workers")) == 0
 
     def rows(where, seed):
         return without_wall_time(read_rows(tmp_path / where / "CartPole-v1" / algorithm / f"seed_{seed}.csv"))
