@@ -114,6 +114,14 @@ def build_parser(
     if entropy_coef is not None:
         parser.add_argument("--entropy-coef", type=nonnegative_float, default=entropy_coef,
                             help="weight beta of the entropy bonus")
+    parser.add_argument("--eval-every", type=nonnegative_int, default=50_000, metavar="STEPS",
+                        help="evaluate the policy at the first episode end after every this many env "
+                             "steps, in environments of its own, acting greedily (the most probable "
+                             "action; DQN: the highest Q-value, epsilon = 0); 0: never")
+    parser.add_argument("--eval-episodes", type=positive_int, default=10,
+                        help="episodes of each evaluation")
+    parser.add_argument("--final-eval-episodes", type=nonnegative_int, default=100,
+                        help="episodes of the evaluation when the run completes (into its JSON too); 0: none")
     add_run_flags(parser)
     parser.algorithm = algorithm
     return parser

@@ -107,6 +107,18 @@ class StackedMLP(nn.Module):
                 np.maximum(x, 0, out=x)
         return x
 
+    def outputs_of(self, obs: np.ndarray, runs: np.ndarray) -> np.ndarray:
+        """The outputs ``(G, N, sizes[-1])`` of the nets of ``runs (G,)`` for observations
+        ``(G, N, sizes[0])``, with NumPy and no autograd: to evaluate a few runs' policies."""
+        x = obs
+        last = len(self._numpy) - 1
+        for i, ((w, b), narrowing) in enumerate(zip(self._numpy, self.narrowing, strict=True)):
+            w, b = w[runs], b[runs]
+            x = np.matmul(x, w.transpose(0, 2, 1) if narrowing else w) + b[:, None, :]
+            if i < last:
+                np.maximum(x, 0, out=x)
+        return x
+
     def copy_runs(self, source: StackedMLP, runs: np.ndarray) -> None:
         """Make the nets of ``runs`` exact copies of ``source``'s (a target network's refresh)."""
         index = torch.from_numpy(np.asarray(runs, dtype=np.int64))
@@ -121,6 +133,28 @@ class StackedMLP(nn.Module):
         with torch.no_grad():
             for name, p in self.named_parameters():
                 p[run].copy_(state[name])  # in place: the NumPy views stay valid
+
+    def linear_state(self, run: int) -> dict[str, torch.Tensor]:
+        """Run ``run``'s net as the state dict of ``nn.Sequential(Linear, ReLU, Linear, ...)``."""
+        state = {}
+        for i in range(len(self.weights)):
+            state[f"{2 * i}.weight"] = self.linear_weight(i)[run].detach().clone().contiguous()
+            state[f"{2 * i}.bias"] = self.biases[i][run].detach().clone()
+        return state
+
+    @classmethod
+    def from_linear_states(cls, states: list[dict[str, torch.Tensor]]) -> StackedMLP:
+        """The stacked nets of ``linear_state`` dicts (one per run), e.g. reloaded models."""
+        layers = len(states[0]) // 2
+        first = states[0]
+        sizes = [first["0.weight"].shape[1]] + [first[f"{2 * i}.weight"].shape[0] for i in range(layers)]
+        net = cls(sizes, [torch.Generator().manual_seed(0) for _ in states])
+        with torch.no_grad():
+            for i in range(layers):
+                w = torch.stack([s[f"{2 * i}.weight"] for s in states])
+                net.weights[i].copy_(w if net.narrowing[i] else w.transpose(1, 2))
+                net.biases[i].copy_(torch.stack([s[f"{2 * i}.bias"] for s in states]))
+        return net
 
 
 def policy_network(obs_dim: int, n_actions: int, hidden_size: int,

@@ -36,6 +36,7 @@ import torch
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 from torch import nn
 
+import evaluation
 from common import Episodes
 from planning import RUN_FLAGS, Job
 from runfiles import RunFileError, RunRecord, now
@@ -84,6 +85,9 @@ class Runs:
         self._start_errors: list[str | None] = [None] * self.size  # a run that cannot start fails alone
         self._checkpoints = [self._load_checkpoint(k) for k in range(self.size)]
         self._every = float(jobs[0].args.checkpoint_every)  # seconds between checkpoints; 0: none
+        self._evaluator: evaluation.Evaluator | None = None  # made at the first evaluation
+        self._evals_done = np.zeros(self.size, dtype=np.int64)  # periodic evaluations so far
+        self._next_eval = np.where(self.args.eval_every > 0, self.args.eval_every, np.inf)  # at this step
         self._saved_at = np.full(self.size, -math.inf)  # when each run's checkpoint was last saved
         self._wall_before = [c["wall_seconds"] if c else 0.0 for c in self._checkpoints]
         for k, c in enumerate(self._checkpoints):
@@ -103,7 +107,9 @@ class Runs:
         self._pending_steps, self._pending_returns, self._last_report = 0, [], time.monotonic()
         self._reported = np.minimum(self.env_steps, self.args.total_steps)
         state = numerics.state()
-        self.records = [RunRecord(j.files, self._info(j, state), c["episode"] if c is not None else None)
+        self.records = [RunRecord(j.files, self._info(j, state), c["episode"] if c is not None else None,
+                                  evaluates=bool(j.args.eval_every or j.args.final_eval_episodes),
+                                  evaluations=c["evals_done"] if c is not None else 0)
                         for j, c in zip(jobs, self._checkpoints, strict=True)]
 
     # -- what a training script uses ------------------------------------------------------------
@@ -256,6 +262,8 @@ class Runs:
         self._flush_report()
         for env in self.envs + ([self._vector] if self._vector is not None else []):
             env.close()
+        if self._evaluator is not None:
+            self._evaluator.close()
 
     # -- internals --------------------------------------------------------------------------------
     def _info(self, job: Job, numerics_state: dict) -> dict:
@@ -384,15 +392,68 @@ class Runs:
             self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
                                 int(self._length[k]), metrics, self.wall_seconds(k))
             self._progress(k, float(self._return[k]))
-        for k in runs:  # the rows on disk before a run completes or the next episode starts
-            if self.status[k] == "running":
-                self.records[k].flush()
-                if self.env_steps[k] >= self.args.total_steps[k]:
-                    self._end(k, "completed", None)
-                else:
-                    self._save_checkpoint_if_due(k)
+        going = [k for k in runs if self.status[k] == "running"]
+        for k in going:  # the rows on disk before a run completes or the next episode starts
+            self.records[k].flush()
+        completing = [k for k in going if self.env_steps[k] >= self.args.total_steps[k]]
+        self._evaluate([k for k in going if k not in completing and self.env_steps[k] >= self._next_eval[k]])
+        self._evaluate([k for k in completing if self.args.final_eval_episodes[k]], final=True)
+        for k in going:
+            if k in completing:
+                self._save_model(k)
+                self._end(k, "completed", None)
+            else:
+                self._save_checkpoint_if_due(k)
         if time.monotonic() - self._last_report > 0.2:
             self._flush_report()
+
+    def _evaluate(self, runs: list[int], final: bool = False) -> None:
+        """Evaluate the current policies of ``runs`` together (``evaluation``), and write a row of
+        each run's evaluation CSV: ``--eval-episodes`` greedy episodes every ``--eval-every`` steps,
+        ``--final-eval-episodes`` when the run completes (also into its JSON)."""
+        if not runs:
+            return
+        index = np.asarray(runs)
+        episodes = (self.args.final_eval_episodes if final else self.args.eval_episodes)[index]
+        if not np.all(episodes == episodes[0]):  # one evaluation needs as many episodes for each run
+            for k in runs:
+                self._evaluate([k], final)
+            return
+        if self._evaluator is None:
+            self._evaluator = evaluation.Evaluator(self.jobs[0].args.env_id)
+        seeds = [evaluation.episode_seeds(self.jobs[k].seed, 0 if final else int(self._evals_done[k]) + 1,
+                                          int(episodes[0])) for k in runs]
+        actor = self._actor()
+        results = self._evaluator.play(lambda obs: actor.outputs_of(obs, index), seeds)
+        for k, result in zip(runs, results, strict=True):
+            summary = result.summary()
+            try:
+                self.records[k].eval_row(int(self.env_steps[k]), summary, final)
+            except RunFileError as exc:
+                self._end(k, "failed", str(exc))
+                continue
+            if not final:
+                every = int(self.args.eval_every[k])
+                self._evals_done[k] += 1
+                self._next_eval[k] = (self.env_steps[k] // every + 1) * every
+
+    def _actor(self) -> nn.Module:
+        """The network that acts: the first one the script tracks (a policy, or DQN's Q-network)."""
+        return next(obj for obj in self._tracked.values() if isinstance(obj, nn.Module))
+
+    def _save_model(self, run: int) -> None:
+        """``seed_<s>.pt``: the run's final networks as ``nn.Sequential`` state dicts, and what is
+        needed to rebuild and run them; written atomically as the run completes."""
+        job = self.jobs[run]
+        networks = {name: obj.linear_state(run) for name, obj in self._tracked.items()
+                    if hasattr(obj, "linear_state")}
+        model = {"format": 1, "algorithm": job.algorithm, "script": job.script, "env_id": job.args.env_id,
+                 "seed": job.seed, "env_steps": int(self.env_steps[run]), "actor": next(iter(networks)),
+                 "networks": networks, "config": job.config()}
+        try:
+            self.records[run].save_model(model)
+        except RunFileError as exc:
+            self._end(run, "failed", str(exc))
 
     def _finite_parameters(self) -> np.ndarray:
         """Per run: are all its network parameters finite? ``(R,)`` bool. Checked again only after
@@ -439,12 +500,14 @@ class Runs:
                 "wall_seconds": self.wall_seconds(run),
                 "objects": {name: obj.run_state(run) for name, obj in self._tracked.items()},
                 "rng": self.rngs[run].bit_generator.state,
-                "env_rng": None if self._first_reset[run] else env.unwrapped.np_random.bit_generator.state}
+                "env_rng": None if self._first_reset[run] else env.unwrapped.np_random.bit_generator.state,
+                "evals_done": int(self._evals_done[run]), "next_eval": float(self._next_eval[run])}
 
     def _restore(self, run: int, state: dict) -> None:
         for name, obj in self._tracked.items():
             obj.load_run_state(run, state["objects"][name])
         self.rngs[run].bit_generator.state = state["rng"]
+        self._evals_done[run], self._next_eval[run] = state["evals_done"], state["next_eval"]
         if state["env_rng"] is not None:
             self.envs[run].reset(seed=self.jobs[run].seed)  # creates the env's generator; then restore it
             self.envs[run].unwrapped.np_random.bit_generator.state = state["env_rng"]

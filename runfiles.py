@@ -4,6 +4,9 @@ For ``<results-dir>/<env-id>/<algorithm>/seed_<seed>``:
 - ``.csv`` (``.csv.gz`` once completed with ``--gzip``): a header, then one row per finished episode,
   ``episode,env_steps,return,length``, the algorithm's own columns and ``wall_seconds``;
 - ``.json``: the configuration, versions, host, numerics, status and counters, written atomically;
+- ``.eval.csv`` (``.eval.csv.gz``): the evaluations, ``env_steps,mean_return,std_return,min_return,
+  max_return,mean_length``, one row every ``--eval-every`` steps and the final one last;
+- ``.pt``: the final networks as ``nn.Sequential`` state dicts, written as the run completes;
 - ``.ckpt``: everything needed to continue exactly where an interrupted run stopped.
 Each is written through a ``.tmp`` beside it and renamed, except the CSV, which grows line by line
 and is cut back to the checkpoint's rows when the run resumes.
@@ -24,6 +27,7 @@ from pathlib import Path
 import torch
 
 CSV_COLUMNS = ("episode", "env_steps", "return", "length")
+EVAL_COLUMNS = ("env_steps", "mean_return", "std_return", "min_return", "max_return", "mean_length")
 
 
 def now() -> str:
@@ -58,8 +62,8 @@ class RunFiles:
     folder: Path
     seed: int
 
-    SUFFIXES = (".json", ".csv", ".csv.gz", ".ckpt")  # the run's files; the JSON says what they hold
-    TEMPORARY = (".json.tmp", ".csv.gz.tmp", ".ckpt.tmp")
+    SUFFIXES = (".json", ".csv", ".csv.gz", ".eval.csv", ".eval.csv.gz", ".pt", ".ckpt")  # the JSON: last
+    TEMPORARY = (".json.tmp", ".csv.gz.tmp", ".eval.csv.gz.tmp", ".pt.tmp", ".ckpt.tmp")
 
     def path(self, suffix: str) -> Path:
         return self.folder / f"seed_{self.seed}{suffix}"
@@ -75,6 +79,14 @@ class RunFiles:
     @property
     def checkpoint(self) -> Path:
         return self.path(".ckpt")
+
+    @property
+    def eval_csv(self) -> Path:
+        return self.path(".eval.csv")
+
+    @property
+    def model(self) -> Path:
+        return self.path(".pt")
 
     @property
     def lock(self) -> Path:
@@ -122,11 +134,14 @@ class RunRecord:
     (cut back to the checkpoint's rows when resuming), ``row`` appends an episode, ``finish``
     records how the run ended."""
 
-    def __init__(self, files: RunFiles, info: dict, resumed_episode: int | None) -> None:
+    def __init__(self, files: RunFiles, info: dict, resumed_episode: int | None, evaluates: bool = False,
+                 evaluations: int = 0) -> None:
         self.files, self.info = files, info
         self.metrics: tuple[str, ...] | None = None  # the algorithm's columns, fixed by the first row
         self._resumed = resumed_episode
+        self._evaluates, self._evaluations = evaluates, evaluations  # evaluation rows at the checkpoint
         self._csv = None
+        self._eval_csv = None
 
     def start(self) -> None:
         files = self.files
@@ -149,7 +164,34 @@ class RunRecord:
         else:
             with writing(files.csv):
                 self._csv = files.csv.open("w")
+        if self._evaluates:
+            self._start_evaluations()
         self.write_info()
+
+    def _start_evaluations(self) -> None:
+        path = self.files.eval_csv
+        lines = []
+        if self._resumed is not None and path.exists():
+            with writing(path):
+                lines = path.read_text().splitlines(keepends=True)[: 1 + self._evaluations]
+        with writing(path):
+            path.write_text("".join(lines) or ",".join(EVAL_COLUMNS) + "\n")
+            self._eval_csv = path.open("a")
+
+    def eval_row(self, env_steps: int, summary: dict, final: bool) -> None:
+        """One evaluation; the final one also goes into the JSON (``final_evaluation``)."""
+        values = ",".join(repr(summary[c]) for c in EVAL_COLUMNS[1:])
+        with writing(self.files.eval_csv):
+            self._eval_csv.write(f"{env_steps},{values}\n")
+            self._eval_csv.flush()
+        if final:
+            self.info["final_evaluation"] = {"env_steps": env_steps, **summary}
+
+    def save_model(self, model: dict) -> None:
+        tmp = self.files.path(".pt.tmp")
+        with writing(tmp):
+            torch.save(model, tmp)
+            os.replace(tmp, self.files.model)
 
     def row(self, episode: int, env_steps: int, episode_return: float, length: int,
             metrics: dict[str, float | None], wall_seconds: float) -> None:
@@ -180,12 +222,16 @@ class RunRecord:
     def finish(self, status: str, error: str | None, compress: bool, **counters) -> None:
         """Close the CSV and record the end. The caller saves the checkpoint first when interrupted;
         any other end deletes it."""
-        if self._csv is not None:
-            csv, self._csv = self._csv, None
-            with writing(self.files.csv):
-                csv.close()
+        for name in ("_csv", "_eval_csv"):
+            handle = getattr(self, name)
+            if handle is not None:
+                setattr(self, name, None)
+                with writing(Path(handle.name)):
+                    handle.close()
         if status == "completed" and compress:
             gzip_file(self.files.csv)
+            if self.files.eval_csv.exists():
+                gzip_file(self.files.eval_csv)
         self.write_info(status=status, error=error, end_time=now(), **counters)
         if status != "interrupted":
             self.files.checkpoint.unlink(missing_ok=True)
@@ -193,13 +239,15 @@ class RunRecord:
     def give_up(self, error: str, **counters) -> None:
         """``finish`` failed: record the failure if the JSON can still be written, and keep the
         checkpoint (a resume needs only it and the CSV's first rows)."""
-        try:
-            if self._csv is not None:
-                self._csv.close()
-        except OSError:
-            pass
-        self._csv = None
-        self.files.path(".csv.gz.tmp").unlink(missing_ok=True)
+        for handle in (self._csv, self._eval_csv):
+            try:
+                if handle is not None:
+                    handle.close()
+            except OSError:
+                pass
+        self._csv = self._eval_csv = None
+        for suffix in (".csv.gz.tmp", ".eval.csv.gz.tmp"):
+            self.files.path(suffix).unlink(missing_ok=True)
         try:
             self.write_info(status="failed", error=error, end_time=now(), **counters)
         except RunFileError:  # the JSON still says running; the run's lock tells that its process ended

@@ -24,10 +24,11 @@ from helpers import (
 import a2c
 import dqn
 
-KILLABLE = {  # script: (module, results folder, flags)
-    "a2c.py": (a2c, "a2c", ["--total-steps", "15000"]),
+EVALUATIONS = ["--eval-every", "1500", "--final-eval-episodes", "20"]
+KILLABLE = {  # script: (module, results folder, flags); evaluations every 1500 steps, resumed too
+    "a2c.py": (a2c, "a2c", ["--total-steps", "15000", *EVALUATIONS]),
     "dqn.py": (dqn, "dqn_replay_target", ["--total-steps", "6000", "--learning-starts", "500",
-                                          "--train-freq", "4", "--target-update", "100"]),
+                                          "--train-freq", "4", "--target-update", "100", *EVALUATIONS]),
 }
 
 
@@ -35,7 +36,9 @@ BATCH = ["--runs", "2", "--seed", "3", "--workers", "1"]
 
 
 def rows_of(folder: Path, seeds=(3, 4)) -> dict:
-    return {seed: without_wall_time(read_rows(folder / f"seed_{seed}.csv")) for seed in seeds}
+    """Each run's training rows (but for wall times) and evaluation rows."""
+    return {seed: (without_wall_time(read_rows(folder / f"seed_{seed}.csv")),
+                   read_rows(folder / f"seed_{seed}.eval.csv")) for seed in seeds}
 
 
 @pytest.fixture(scope="module")

@@ -57,6 +57,9 @@ def test_a_runs_rows_do_not_depend_on_its_batch(tmp_path, algorithm):
         return without_wall_time(read_rows(tmp_path / where / "CartPole-v1" / algorithm / f"seed_{seed}.csv"))
 
     assert rows("alone", 44) == rows("batch", 44) == rows("workers", 44)
+    evaluations = [(tmp_path / where / "CartPole-v1" / algorithm / "seed_44.eval.csv").read_text()
+                   for where in ("alone", "batch", "workers")]
+    assert evaluations[0] == evaluations[1] == evaluations[2]  # the final evaluation too
     assert rows("batch", 42) == rows("workers", 42) and rows("batch", 43) == rows("workers", 43)
     assert rows("batch", 42) != rows("batch", 43)  # the seeds differ
 

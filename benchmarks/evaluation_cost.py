@@ -1,0 +1,58 @@
+"""What evaluation costs training: the same batch of runs with the default evaluation flags and
+with evaluation off, alternately in this process, several times; prints the time ratio.
+
+    python benchmarks/evaluation_cost.py                      # A2C and DQN, 5 runs x 300k steps
+    python benchmarks/evaluation_cost.py --scripts a2c --steps 1000000 --repeats 3
+"""
+
+import argparse
+import importlib
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numerics  # noqa: E402  (first of the project's modules: pins the numerics)
+
+import engine  # noqa: E402
+
+
+def seconds(script: str, steps: int, runs: int, evaluate: bool) -> float:
+    module = importlib.import_module(script)
+    parser = module.parser()
+    off = [] if evaluate else ["--eval-every", "0", "--final-eval-episodes", "0"]
+    with tempfile.TemporaryDirectory() as tmp:
+        args = parser.parse_args(["--total-steps", str(steps), "--runs", str(runs), "--results-dir", tmp,
+                                  "--quiet", *off])
+        started = time.perf_counter()
+        ended = engine.execute(parser.jobs(module.train, args), lambda: False, lambda steps, returns: None)
+        took = time.perf_counter() - started
+    assert all(status == "completed" for status, _ in ended), ended
+    return took
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scripts", nargs="+", default=["a2c", "dqn"])
+    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=2)
+    args = parser.parse_args()
+    print(f"{numerics.cpu_model()}: {args.runs} runs x {args.steps} steps in one process, "
+          f"evaluation at the defaults (every 50k steps 10 episodes, 100 at the end) against none")
+    for script in args.scripts:
+        with_eval, without = [], []
+        for _ in range(args.repeats):
+            without.append(seconds(script, args.steps, args.runs, evaluate=False))
+            with_eval.append(seconds(script, args.steps, args.runs, evaluate=True))
+        ratio = statistics.median(with_eval) / statistics.median(without)
+        print(f"{script}: {statistics.median(without):.1f} s without, {statistics.median(with_eval):.1f} s "
+              f"with evaluation: {ratio:.3f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,217 @@
+"""Evaluate saved models (the seed_<seed>.pt a run writes when it completes), and watch one.
+
+    python evaluate.py results/CartPole-v1/a2c_entropy/seed_42.pt
+    python evaluate.py results/CartPole-v1 --episodes 20 --json evaluation.json   # every model there
+    python evaluate.py results/CartPole-v1/a2c_entropy/seed_42.pt --video agent.gif
+    python evaluate.py results/CartPole-v1/a2c_entropy/seed_42.pt --initial --video untrained.gif
+
+Each model plays --episodes episodes in its environment, each from env.reset(seed=s) with seeds
+drawn from --seed (as the runs' own evaluations draw them). By default a model acts greedily: the
+most probable action of a policy, the highest Q-value of DQN. --sample samples a policy's actions
+instead. With the defaults (100 episodes, each model's own run seed) a model's result repeats the
+final evaluation in its run's JSON. One line per model:
+    <path>: mean 500.0 ± 0.0 over 100 episodes (greedy)
+
+Loading a model runs no training code: it is a dict of tensors and plain values (torch.load with
+weights_only=True), whose networks are nn.Sequential(Linear, ReLU, Linear) state dicts.
+"""
+
+from __future__ import annotations
+
+import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import cli
+
+VIDEO_SUFFIXES = (".gif", ".mp4")
+
+
+class BadInput(Exception):
+    """A model or a flag that cannot be used; the message says which and why."""
+
+
+def find_models(paths: list[Path]) -> list[Path]:
+    """The model files: each path given, or every ``*.pt`` under a folder."""
+    models = []
+    for path in paths:
+        if path.is_dir():
+            found = sorted(path.rglob("*.pt"))
+            if not found:
+                raise BadInput(f"{path}: no models (*.pt) in this folder")
+            models += found
+        elif path.exists():
+            models.append(path)
+        else:
+            raise BadInput(f"{path}: no such file or folder")
+    return models
+
+
+def load_model(path: Path) -> dict:
+    """A saved model, checked: its networks and what they were trained on."""
+    import torch
+
+    try:
+        model = torch.load(path, weights_only=True)
+        model["networks"][model["actor"]]["0.weight"]  # noqa: B018  (the parts evaluate needs)
+        model["env_id"], model["seed"], model["algorithm"]  # noqa: B018
+    except Exception as exc:  # not a torch file, or not one of ours
+        raise BadInput(f"{path}: not a model written by this project's runs ({type(exc).__name__})") from None
+    return model
+
+
+def actor(model: dict, initial: bool):
+    """The acting network of ``model`` as a one-run ``StackedMLP``; with ``initial``, the one its
+    run started from (the same seed's initial weights)."""
+    import torch
+
+    import common
+
+    net = common.StackedMLP.from_linear_states([model["networks"][model["actor"]]])
+    if initial:
+        net = common.StackedMLP(net.sizes, [torch.Generator().manual_seed(model["seed"])])
+    return net
+
+
+def check_env(model: dict, path: Path, env_id: str | None) -> None:
+    """``model`` can play its environment, which is ``env_id`` if one is asked for."""
+    import gymnasium as gym
+
+    if env_id is not None and env_id != model["env_id"]:
+        raise BadInput(f"{path}: trained on {model['env_id']}, not on {env_id}")
+    try:
+        env = gym.make(model["env_id"])
+    except Exception as exc:
+        raise BadInput(f"{path}: cannot make its environment {model['env_id']!r}: {exc}") from None
+    shape, actions = env.observation_space.shape, getattr(env.action_space, "n", None)
+    env.close()
+    layers = model["networks"][model["actor"]]
+    inputs, outputs = layers["0.weight"].shape[1], layers[f"{len(layers) - 2}.weight"].shape[0]
+    if shape != (inputs,) or actions != outputs:
+        raise BadInput(f"{path}: its networks do not fit {model['env_id']} "
+                       f"(observations {shape}, actions {actions})")
+
+
+def evaluate(model: dict, net, episodes: int, seed: int, sample: bool) -> dict:
+    """``episodes`` episodes of ``net`` from the resets of ``seed``: their summary."""
+    import evaluation
+
+    seeds = [evaluation.episode_seeds(seed, 0, episodes)]
+    rngs = [np.random.default_rng([seed, 1])] if sample else None
+    evaluator = evaluation.Evaluator(model["env_id"])
+    try:
+        result = evaluator.play(lambda obs: net.outputs_of(obs, np.array([0])), seeds, rngs)[0]
+    finally:
+        evaluator.close()
+    return result.summary()
+
+
+def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: float) -> int:
+    """One episode, rendered headless, a frame per step, to ``path`` (GIF or MP4). Returns its
+    number of frames."""
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import gymnasium as gym
+    import imageio.v2 as imageio
+    from PIL import Image
+
+    import evaluation
+
+    env = gym.make(model["env_id"], render_mode="rgb_array")
+    obs, _ = env.reset(seed=evaluation.episode_seeds(seed, 0, 1)[0])
+    rng = np.random.default_rng([seed, 1])
+    frames, done = [], False
+    while not done:
+        frame = env.render()
+        if scale != 1:
+            height, width = frame.shape[:2]
+            size = (max(1, round(width * scale)), max(1, round(height * scale)))
+            frame = np.asarray(Image.fromarray(frame).resize(size, Image.LANCZOS))
+        frames.append(frame)
+        scores = net.outputs_of(np.asarray(obs, dtype=np.float32)[None, None], np.array([0]))[0, 0]
+        if sample:
+            scores = scores + rng.gumbel(size=scores.shape)
+        obs, _, terminated, truncated, _ = env.step(int(scores.argmax()))
+        done = terminated or truncated
+    env.close()
+    fps = env.metadata.get("render_fps", 50)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
+    else:
+        imageio.mimsave(path, frames, fps=fps, macro_block_size=1)
+    return len(frames)
+
+
+def build_parser() -> cli.ArgumentParser:
+    parser = cli.ArgumentParser(prog="evaluate.py", description=__doc__, formatter_class=cli.HelpFormatter)
+    parser.add_argument("paths", nargs="+", type=Path, metavar="PATH",
+                        help="model files (seed_<seed>.pt), or folders: every model under them")
+    parser.add_argument("--episodes", type=cli.positive_int, default=100, help="episodes per model")
+    parser.add_argument("--seed", type=cli.nonnegative_int, default=None,
+                        help="seed of the episodes' resets (default: each model's own run seed, "
+                             "which repeats the run's final evaluation)")
+    parser.add_argument("--sample", action="store_true",
+                        help="sample the policy's actions instead of taking the most probable "
+                             "(policy-gradient models only)")
+    parser.add_argument("--initial", action="store_true",
+                        help="the network the run started from (its seed's initial weights): an "
+                             "untrained agent")
+    parser.add_argument("--env-id", default=None,
+                        help="check that the models were trained on this environment (default: each "
+                             "model's own)")
+    parser.add_argument("--video", type=Path, default=None, metavar="FILE",
+                        help="also render one episode of the (one) model to FILE, a .gif or .mp4")
+    parser.add_argument("--video-scale", type=cli.positive_float, default=1.0,
+                        help="size of the video's frames relative to the environment's rendering")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE",
+                        help="also write the results to FILE")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.video is not None and args.video.suffix not in VIDEO_SUFFIXES:
+            raise BadInput(f"argument --video: {args.video.name}: the video must be a "
+                           f"{' or '.join(VIDEO_SUFFIXES)} file")
+        models = [(path, load_model(path)) for path in find_models(args.paths)]
+        if args.video is not None and len(models) != 1:
+            raise BadInput(f"argument --video: renders one model, not {len(models)}")
+        for path, model in models:
+            check_env(model, path, args.env_id)
+            if args.sample and model["script"] == "dqn.py":
+                raise BadInput(f"{path}: --sample: a DQN model has no policy to sample (it acts "
+                               "greedily in its Q-values)")
+    except BadInput as exc:
+        parser.error(str(exc))
+    cli.check_numerics(parser)
+    how = "sampled" if args.sample else "greedy"
+    results = []
+    for path, model in models:
+        seed = model["seed"] if args.seed is None else args.seed
+        net = actor(model, args.initial)
+        summary = evaluate(model, net, args.episodes, seed, args.sample)
+        print(f"{path}: mean {summary['mean_return']:.1f} ± {summary['std_return']:.1f} over "
+              f"{args.episodes} episodes ({how}{', initial weights' if args.initial else ''})")
+        results.append({"path": str(path), "env_id": model["env_id"], "algorithm": model["algorithm"],
+                        "seed": seed, "actions": how, "initial": args.initial, **summary})
+    if args.video is not None:
+        path, model = models[0]
+        seed = model["seed"] if args.seed is None else args.seed
+        frames = record_video(model, actor(model, args.initial), seed, args.sample, args.video,
+                              args.video_scale)
+        print(f"wrote {args.video} ({frames} frames, one per step)")
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
