@@ -51,6 +51,7 @@ DQN_VARIANTS = ("dqn_naive", "dqn_replay", "dqn_target", "dqn_replay_target")
 FIGURE_NUMBER = {"reinforce": 3, "actor_critic": 4, "a2c": 5, "a2c_entropy": 6}
 FIRST_COLUMNS = ["episode", "env_steps", "return", "length"]
 FINAL_EPISODES = 100  # the final return is the mean of each run's last 100 episodes
+FINAL_EVALUATION = 100  # episodes of the final evaluation (the scripts' --final-eval-episodes)
 SOLVED = 475.0  # CartPole-v1's threshold: a 100-episode mean of at least 475
 
 
@@ -66,6 +67,8 @@ class RunData:
     env_steps: np.ndarray  # (E,) int, increasing
     returns: np.ndarray  # (E,) float
     total_steps: int | None = None  # the run's --total-steps
+    final_evaluation: float | None = None  # the mean return of its final evaluation, if it had one
+    evaluations: np.ndarray | None = None  # (V, 2): env_steps and mean return of each evaluation
 
 
 @dataclass
@@ -120,6 +123,20 @@ def parse_run_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return episode, steps, returns
 
 
+def read_evaluations(meta: Path) -> np.ndarray | None:
+    """A run's evaluation CSV beside its JSON, as ``(V, 2)``: env_steps and mean return."""
+    stem = meta.with_suffix("")
+    path = next((p for p in (stem.with_suffix(".eval.csv"), stem.with_suffix(".eval.csv.gz")) if p.exists()),
+                None)
+    if path is None:
+        return None
+    rows = list(csv.DictReader(io.StringIO(read_csv_text(path))))
+    try:
+        return np.array([[float(r["env_steps"]), float(r["mean_return"])] for r in rows]).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError):
+        raise ResultsError(f"{path}: not an evaluation CSV (env_steps,mean_return,...)") from None
+
+
 def load_algorithm(folder: Path) -> AlgorithmRuns:
     """Every seed of one algorithm: completed runs checked and read, the others only counted."""
     runs, incomplete = [], []
@@ -144,7 +161,9 @@ def load_algorithm(folder: Path) -> AlgorithmRuns:
         if steps[-1] < total:
             incomplete.append(f"{meta.stem}: stops at {int(steps[-1])} of {total} steps")
             continue
-        runs.append(RunData(path, steps.astype(np.int64), returns, total))
+        final = info.get("final_evaluation")
+        runs.append(RunData(path, steps.astype(np.int64), returns, total,
+                            final["mean_return"] if final else None, read_evaluations(meta)))
     return AlgorithmRuns(folder.name, runs, incomplete)
 
 
@@ -209,6 +228,7 @@ class Summary:
     median_steps_to_solve: float
     never_solved: int
     auc: tuple[float, float, float]
+    final_evaluation: tuple[float, float, float] = (float("nan"),) * 3  # over the runs that had one
 
 
 def final_returns(alg: AlgorithmRuns) -> np.ndarray:
@@ -223,9 +243,11 @@ def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int) -> Summary:
     final = final_returns(alg)
     auc = np.array([on_grid(r, grid, window).mean() for r in alg.runs])
     solve = np.array([steps_to_threshold(r) for r in alg.runs])
+    evaluated = np.array([r.final_evaluation for r in alg.runs if r.final_evaluation is not None])
     return Summary(alg.name, len(alg.runs), len(alg.incomplete),
                    tuple(float(x) for x in mean_and_ci(final)), float(np.median(solve)),
-                   int(np.isinf(solve).sum()), tuple(float(x) for x in mean_and_ci(auc)))
+                   int(np.isinf(solve).sum()), tuple(float(x) for x in mean_and_ci(auc)),
+                   tuple(float(x) for x in mean_and_ci(evaluated)) if len(evaluated) else nan3)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -297,6 +319,25 @@ def plot(algorithms: list[AlgorithmRuns], summaries: list[Summary], grid: np.nda
             comparison([best_dqn(summaries), *others], "figure2b_dqn_vs_a2c",
                        "the best DQN variant (by final return) and A2C, ")
 
+    for names, stem, what in ((policy_gradient, "figure7_evaluation", ""),
+                              (dqn, "figure8_evaluation_dqn", "DQN variants, ")):
+        evaluated = [a for a in complete
+                     if a.name in names and all(r.evaluations is not None for r in a.runs)]
+        if not evaluated:
+            continue
+        fig, ax = plt.subplots(figsize=(8, 5))
+        for alg in evaluated:
+            points = np.unique(np.concatenate([r.evaluations[:, 0] for r in alg.runs]))
+            at = np.linspace(points.min(), points.max(), max(2, len(points)))
+            curves = np.stack([np.interp(at, r.evaluations[:, 0], r.evaluations[:, 1]) for r in alg.runs])
+            mean, low, high = mean_and_ci(curves)
+            ax.plot(at, mean, color=colour(alg.name), marker=".",
+                    label=f"{label(alg.name)} ({len(curves)} runs)")
+            ax.fill_between(at, low, high, color=colour(alg.name), alpha=0.2, linewidth=0)
+        style(ax, f"{env_id}: {what}evaluation return (greedy), mean over runs, 95% bootstrap CI",
+              "evaluation return")
+        save(fig, stem)
+
     for alg in complete:
         fig, ax = plt.subplots(figsize=(8, 5))
         curves = curves_of[alg.name]
@@ -310,9 +351,9 @@ def plot(algorithms: list[AlgorithmRuns], summaries: list[Summary], grid: np.nda
     return written
 
 
-def style(ax, title: str) -> None:
+def style(ax, title: str, ylabel: str = "smoothed episode return") -> None:
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("smoothed episode return")
+    ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.set_ylim(0, 520)
     ax.grid(alpha=0.3)
@@ -335,26 +376,31 @@ def write_summary(summaries: list[Summary], out_dir: Path, window: int, stem: st
     report = row_name == "algorithm"
     md = out_dir / f"{stem}.md"
     columns = [row_name, "runs (incomplete)", "final return, mean [95% CI]",
+               f"final evaluation return ({FINAL_EVALUATION} greedy episodes), mean [95% CI]",
                f"steps to 100-episode mean {SOLVED:.0f}, median (runs never)",
                "AUC: mean smoothed return over steps [95% CI]", *(["the report's level"] if report else [])]
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     for s in summaries:
-        cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final),
+        cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final), fmt_ci(s.final_evaluation),
                  f"{fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs})", fmt_ci(s.auc),
                  *([ALGORITHMS.get(s.name, ("", "", "-"))[2]] if report else [])]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} episodes, then over runs. "
-                 f"AUC and curves use a {window}-episode moving average.")
+    lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} training episodes, then over "
+                 f"runs. Final evaluation return: each run's final policy acting greedily (DQN: "
+                 f"epsilon = 0) for {FINAL_EVALUATION} episodes of their own, then over runs. AUC and "
+                 f"curves use a {window}-episode moving average.")
     md.write_text("\n".join(lines) + "\n")
     path = out_dir / f"{stem}.csv"
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow([row_name, "runs", "incomplete", "final_return_mean", "final_return_ci_low",
-                         "final_return_ci_high", "steps_to_475_median", "runs_never_475", "auc_mean",
+                         "final_return_ci_high", "final_eval_mean", "final_eval_ci_low", "final_eval_ci_high",
+                         "steps_to_475_median", "runs_never_475", "auc_mean",
                          "auc_ci_low", "auc_ci_high", *(["report_level"] if report else [])])
         for s in summaries:
             writer.writerow([s.name, s.runs, s.incomplete, *(f"{x:.3f}" for x in s.final),
+                             *(f"{x:.3f}" for x in s.final_evaluation),
                              s.median_steps_to_solve, s.never_solved, *(f"{x:.3f}" for x in s.auc),
                              *([ALGORITHMS.get(s.name, ("", "", ""))[2]] if report else [])])
     return [md, path]

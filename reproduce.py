@@ -32,6 +32,7 @@ import actor_critic
 import cli
 import compare
 import dqn
+import evaluate
 import plot_results
 import reinforce
 import runfiles
@@ -110,6 +111,8 @@ def main() -> None:
     if status == 0:
         report_time("reproduce-time", timing(jobs, started, time.monotonic() - clock, args.workers), in_repo)
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
+    if status == 0:
+        status = agent_videos(args.results_dir, args.seed)
     if status == 0 and args.ablations:
         started, clock = runfiles.now(), time.monotonic()
         status = run_ablations(args, flags, readme)
@@ -121,6 +124,19 @@ def main() -> None:
     if status == 0 and against is not None:
         status = verdicts(args, against)
     sys.exit(status)
+
+
+def agent_videos(results_dir: Path, seed: int) -> int:
+    """The README's pictures: one greedy episode of the trained A2C-with-entropy agent of the first
+    seed, and one of the same network before training (its seed's initial weights)."""
+    model = results_dir / "CartPole-v1" / "a2c_entropy" / f"seed_{seed}.pt"
+    figures = results_dir / "CartPole-v1" / "figures"
+    for name, extra in (("agent_trained.gif", []), ("agent_untrained.gif", ["--initial"])):
+        status = evaluate.main([str(model), "--episodes", "1", "--video", str(figures / name),
+                                "--video-scale", "0.4", *extra])
+        if status != 0:
+            return status
+    return 0
 
 
 def minutes(seconds: float) -> str:
