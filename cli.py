@@ -83,6 +83,10 @@ def add_run_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gzip", action="store_true",
                         help="compress each CSV to seed_<seed>.csv.gz when its run completes")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--tensorboard", action="store_true",
+                        help="also write each run's scalars (episode returns and lengths, the losses, the "
+                             "evaluations) for TensorBoard, to <folder>/tensorboard/seed_<seed>; needs "
+                             "pip install -r requirements-tensorboard.txt")
     parser.add_argument("--checkpoint-every", type=nonnegative_float, default=60.0, metavar="SECONDS",
                         help="save each run's checkpoint at the first episode end after this many "
                              "seconds (and at episode 0), so that a killed run resumes from there; "
@@ -156,6 +160,16 @@ def check_env_id(parser: ArgumentParser, env_id: str) -> None:
                      "only a flat (1-D) Box is supported")
 
 
+def check_tensorboard(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Stop with one line when ``--tensorboard`` is asked for but TensorBoard is missing."""
+    if getattr(args, "tensorboard", False):
+        try:
+            import torch.utils.tensorboard  # noqa: F401
+        except ImportError:
+            parser.error("--tensorboard needs TensorBoard, which is not installed: "
+                         "pip install -r requirements-tensorboard.txt")
+
+
 def check_numerics(parser: argparse.ArgumentParser) -> None:
     """Stop with one line when the numerics should be pinned but are not."""
     problem = numerics.check()
@@ -169,6 +183,7 @@ def run(train: Callable, parser: ArgumentParser, argv: list[str] | None = None) 
     args = parser.parse_args(argv)
     check_env_id(parser, args.env_id)
     check_numerics(parser)
+    check_tensorboard(parser, args)
     import workers
 
     return workers.launch(parser.jobs(train, args), args, parser)

@@ -86,6 +86,7 @@ class Runs:
         self._checkpoints = [self._load_checkpoint(k) for k in range(self.size)]
         self._every = float(jobs[0].args.checkpoint_every)  # seconds between checkpoints; 0: none
         self._evaluator: evaluation.Evaluator | None = None  # made at the first evaluation
+        self._boards: list = []  # TensorBoard writers, one per run, with --tensorboard
         self._evals_done = np.zeros(self.size, dtype=np.int64)  # periodic evaluations so far
         self._next_eval = np.where(self.args.eval_every > 0, self.args.eval_every, np.inf)  # at this step
         self._saved_at = np.full(self.size, -math.inf)  # when each run's checkpoint was last saved
@@ -218,6 +219,12 @@ class Runs:
     def start(self) -> None:
         """Write each run's JSON (``running``) and open its CSV; a run whose files fail fails alone."""
         self._started = time.monotonic()
+        if self.jobs[0].args.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._boards = [SummaryWriter(log_dir=str(j.files.tensorboard),
+                                          purge_step=int(self.env_steps[k]) + 1)  # a resume's later steps
+                            for k, j in enumerate(self.jobs)]
         for k, record in enumerate(self.records):
             try:
                 if self._start_errors[k]:
@@ -389,6 +396,10 @@ class Runs:
                 self._end(k, "failed", f"{error} {'at ' if bad else ''}{where}")
                 continue
             self._logged[k] = (int(self.episode[k]), int(self.env_steps[k]))
+            if self._boards:
+                self._board(k, {"episode_return": float(self._return[k]),
+                                "episode_length": int(self._length[k]),
+                                **{n: v for n, v in metrics.items() if v is not None}}, "train")
             self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
                                 int(self._length[k]), metrics, self.wall_seconds(k))
             self._progress(k, float(self._return[k]))
@@ -432,10 +443,17 @@ class Runs:
             except RunFileError as exc:
                 self._end(k, "failed", str(exc))
                 continue
+            if self._boards:
+                name = "final_mean_return" if final else "mean_return"
+                self._board(k, {name: summary["mean_return"]}, "eval")
             if not final:
                 every = int(self.args.eval_every[k])
                 self._evals_done[k] += 1
                 self._next_eval[k] = (self.env_steps[k] // every + 1) * every
+
+    def _board(self, run: int, scalars: dict, group: str) -> None:
+        for name, value in scalars.items():
+            self._boards[run].add_scalar(f"{group}/{name}", value, int(self.env_steps[run]))
 
     def _actor(self) -> nn.Module:
         """The network that acts: the first one the script tracks (a policy, or DQN's Q-network)."""
@@ -489,6 +507,8 @@ class Runs:
             status, error = "failed", str(exc)
             self.records[run].give_up(error, **counters)
         self.status[run], self.errors[run] = status, error
+        if self._boards:
+            self._boards[run].close()
         if self._on_end is not None:
             self._flush_report()
             self._on_end(run, status, error)

@@ -14,8 +14,8 @@ from pathlib import Path
 from runfiles import RunFiles
 
 RUN_FLAGS = ("results_dir", "workers", "force", "gzip", "quiet", "checkpoint_every",  # how to run, not what
-             "runs", "seed")
-NOT_RECORDED = ("runs", "workers", "force", "quiet", "checkpoint_every")  # not part of a run's configuration
+             "tensorboard", "runs", "seed")
+NOT_RECORDED = ("runs", "workers", "force", "quiet", "checkpoint_every", "tensorboard")  # not configuration
 NOT_COMPARED = ("results_dir", "gzip")  # recorded, but a run may continue under other values
 
 

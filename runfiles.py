@@ -89,6 +89,11 @@ class RunFiles:
         return self.path(".pt")
 
     @property
+    def tensorboard(self) -> Path:
+        """The folder of the run's TensorBoard scalars (``--tensorboard``)."""
+        return self.folder / "tensorboard" / f"seed_{self.seed}"
+
+    @property
     def lock(self) -> Path:
         """Held by the process that trains the run (``runlock``); neither removed nor shipped."""
         return self.path(".lock")
@@ -99,6 +104,7 @@ class RunFiles:
     def remove(self) -> None:
         for suffix in self.SUFFIXES + self.TEMPORARY:
             self.path(suffix).unlink(missing_ok=True)
+        shutil.rmtree(self.tensorboard, ignore_errors=True)
 
     def read_all(self) -> dict[str, bytes]:
         """The files that exist, by suffix (to ship a run between machines)."""

@@ -118,7 +118,7 @@ def build_jobs(args: argparse.Namespace, fixed: list[str],
         parser.error(f"argument --name: {name!r} is not a folder name")
     sweep_dir = args.results_dir / "sweeps" / name
     run_flags = ["--results-dir", str(sweep_dir), "--checkpoint-every", str(args.checkpoint_every),
-                 *(["--gzip"] if args.gzip else [])]
+                 *(["--gzip"] if args.gzip else []), *(["--tensorboard"] if args.tensorboard else [])]
     jobs, settings = [], []
     for choice in itertools.product(*(range(len(a.values)) for a in axes)):
         setting = ",".join(f"{a.dest}={a.values[i]}" for a, i in zip(axes, choice, strict=True))
@@ -287,6 +287,10 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             parser.error(RAY_MISSING)
     cli.check_numerics(parser)
+    cli.check_tensorboard(parser, args)
+    if args.tensorboard and args.ray is not None:
+        parser.error("--tensorboard writes on the machine that trains; with --ray that is a node's "
+                     "temporary folder, which is not shipped back")
     jobs, sweep_dir, description = build_jobs(args, fixed, parser)
 
     def write_description() -> None:  # once the plan stands: a refused sweep writes nothing

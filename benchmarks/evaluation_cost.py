@@ -1,7 +1,7 @@
 """What evaluation costs training: the same batch of runs with the default evaluation flags and
 with evaluation off, alternately in this process, several times; prints the time ratio.
 
-    python benchmarks/evaluation_cost.py                      # A2C and DQN, 5 runs x 300k steps
+    python benchmarks/evaluation_cost.py --readme README.md   # A2C and DQN, 5 runs x 300k steps
     python benchmarks/evaluation_cost.py --scripts a2c --steps 1000000 --repeats 3
 """
 
@@ -41,17 +41,26 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also put the lines into this file's <!-- evaluation-cost --> block")
     args = parser.parse_args()
-    print(f"{numerics.cpu_model()}: {args.runs} runs x {args.steps} steps in one process, "
-          f"evaluation at the defaults (every 50k steps 10 episodes, 100 at the end) against none")
+    lines = [f"{numerics.cpu_model()}, {args.runs} runs x {args.steps:,} steps in one process, the median "
+             f"of {args.repeats} alternating repeats, evaluation at the defaults (every 50,000 steps 10 "
+             f"episodes, 100 at the end) against none:", ""]
+    print(lines[0])
     for script in args.scripts:
         with_eval, without = [], []
         for _ in range(args.repeats):
             without.append(seconds(script, args.steps, args.runs, evaluate=False))
             with_eval.append(seconds(script, args.steps, args.runs, evaluate=True))
         ratio = statistics.median(with_eval) / statistics.median(without)
-        print(f"{script}: {statistics.median(without):.1f} s without, {statistics.median(with_eval):.1f} s "
-              f"with evaluation: {ratio:.3f}x")
+        lines.append(f"- {script}: {statistics.median(without):.1f} s without, "
+                     f"{statistics.median(with_eval):.1f} s with evaluation: {ratio:.3f}x")
+        print(lines[-1])
+    if args.readme is not None:
+        from plot_results import replace_block
+
+        replace_block(args.readme, "evaluation-cost", "\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,9 @@
 """Evaluation during training, saved models and evaluate.py: what they write, that they repeat,
 and that they leave training alone."""
 
+import os
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -151,3 +154,29 @@ def test_bad_input_through_the_command_line_has_no_traceback(trained):
     result = run_script("evaluate.py", str(folder(trained, "with", "a2c") / "seed_42.json"))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_tensorboard_gets_the_rows_and_the_evaluations(trained, tmp_path):
+    if not os.environ.get("REQUIRE_RAY"):  # CI sets it: the optional requirements are there
+        pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    assert run_in_process(a2c, *RUN, "--tensorboard", "--results-dir", str(tmp_path)) == 0
+    runs = tmp_path / "CartPole-v1" / "a2c"
+    board = EventAccumulator(str(runs / "tensorboard" / "seed_42"))
+    board.Reload()
+    rows = read_rows(runs / "seed_42.csv")
+    returns = board.Scalars("train/episode_return")
+    assert [e.step for e in returns] == [int(r["env_steps"]) for r in rows]
+    assert [e.value for e in returns] == pytest.approx([float(r["return"]) for r in rows])
+    assert len(board.Scalars("eval/mean_return")) == 2 and len(board.Scalars("eval/final_mean_return")) == 1
+    alone = read_rows(folder(trained, "with", "a2c") / "seed_42.csv")
+    assert without_wall_time(rows) == without_wall_time(alone)  # the same training
+
+
+def test_tensorboard_missing_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)
+    assert run_in_process(a2c, *RUN, "--tensorboard", "--results-dir", str(tmp_path / "r")) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "requirements-tensorboard.txt" in lines[0]
+    assert not (tmp_path / "r").exists()
