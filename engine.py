@@ -410,9 +410,12 @@ class Runs:
         self._evaluate([k for k in going if k not in completing and self.env_steps[k] >= self._next_eval[k]])
         self._evaluate([k for k in completing if self.args.final_eval_episodes[k]], final=True)
         for k in going:
+            if self.status[k] != "running":  # its evaluation could not be written
+                continue
             if k in completing:
                 self._save_model(k)
-                self._end(k, "completed", None)
+                if self.status[k] == "running":
+                    self._end(k, "completed", None)
             else:
                 self._save_checkpoint_if_due(k)
         if time.monotonic() - self._last_report > 0.2:
