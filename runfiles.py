@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import datetime as dt
 import gzip
+import io
 import json
 import os
 import shutil
@@ -123,6 +124,17 @@ class RunFiles:
                 self.path(suffix).unlink(missing_ok=True)
 
 
+def save_atomically(obj: dict, path: Path) -> None:
+    """``torch.save`` to ``path`` through a temporary file and a rename. Serialised in memory
+    first, so that a full disk is an ``OSError`` of the write (torch's writer says less)."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    tmp = path.with_name(path.name + ".tmp")
+    with writing(tmp):
+        tmp.write_bytes(buffer.getvalue())
+        os.replace(tmp, path)
+
+
 def gzip_file(path: Path) -> None:
     """Replace ``path`` by ``path.gz`` (written atomically)."""
     tmp = path.with_name(path.name + ".gz.tmp")
@@ -194,10 +206,7 @@ class RunRecord:
             self.info["final_evaluation"] = {"env_steps": env_steps, **summary}
 
     def save_model(self, model: dict) -> None:
-        tmp = self.files.path(".pt.tmp")
-        with writing(tmp):
-            torch.save(model, tmp)
-            os.replace(tmp, self.files.model)
+        save_atomically(model, self.files.model)
 
     def row(self, episode: int, env_steps: int, episode_return: float, length: int,
             metrics: dict[str, float | None], wall_seconds: float) -> None:
@@ -220,10 +229,7 @@ class RunRecord:
         write_json(self.files.json, self.info)
 
     def save_checkpoint(self, state: dict) -> None:
-        tmp = self.files.path(".ckpt.tmp")
-        with writing(tmp):
-            torch.save(state, tmp)
-            os.replace(tmp, self.files.checkpoint)
+        save_atomically(state, self.files.checkpoint)
 
     def finish(self, status: str, error: str | None, compress: bool, **counters) -> None:
         """Close the CSV and record the end. The caller saves the checkpoint first when interrupted;
