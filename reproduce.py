@@ -108,7 +108,7 @@ def main() -> None:
     readme = ["--readme", str(root / "README.md")] if in_repo else []
     started, clock = runfiles.now(), time.monotonic()
     status = workers.launch(jobs, args, parser)
-    if status == 0:
+    if status == 0 and any(trained_since(job, started) for job in jobs):  # a rerun that skipped them all
         report_time("reproduce-time", timing(jobs, started, time.monotonic() - clock, args.workers), in_repo)
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
     if status == 0:
@@ -143,14 +143,20 @@ def minutes(seconds: float) -> str:
     return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
 
 
+def trained_since(job, started: str) -> bool:
+    """Whether ``job``'s run was trained by the command that started at ``started``."""
+    info = json.loads(job.files.json.read_text())
+    return dt.datetime.fromisoformat(info["start_time"]) >= dt.datetime.fromisoformat(started)
+
+
 def timing(jobs: list, started: str, seconds: float, n_workers: int) -> str:
     """How long this command's training took, and when its policy-gradient and its DQN runs were
     done (their JSONs' end times), as one line."""
     start = dt.datetime.fromisoformat(started)
     done: dict[str, list[float]] = {"policy-gradient": [], "DQN": []}
     for job in jobs:
-        info = json.loads(job.files.json.read_text())
-        if dt.datetime.fromisoformat(info["start_time"]) >= start:  # trained by this command
+        if trained_since(job, started):
+            info = json.loads(job.files.json.read_text())
             group = "DQN" if job.script == "dqn.py" else "policy-gradient"
             done[group].append((dt.datetime.fromisoformat(info["end_time"]) - start).total_seconds())
     trained = sum(map(len, done.values()))
