@@ -151,11 +151,17 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         assert without_wall_time(ray_rows) == without_wall_time(read_rows(local))
 
 
-def test_ray_address_where_nothing_listens_is_a_quick_one_line_error(tmp_path, capsys):
+def test_ray_address_where_nothing_listens_is_a_quick_one_line_error(tmp_path, capsys, monkeypatch):
+    """Found before Ray is asked to connect (whose retries take minutes): no wall clock needed."""
     require_ray()
-    started = time.monotonic()
+    import ray
+
+    def connect(*args, **kwargs):
+        raise AssertionError("ray.init was called")
+
+    monkeypatch.setattr(ray, "init", connect)
     status = sweep.main([*GRID, "--results-dir", str(tmp_path), "--ray", "127.0.0.1:1"])
-    assert status == 1 and time.monotonic() - started < 30
+    assert status == 1
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "nothing answers at 127.0.0.1:1" in lines[0], lines
 
