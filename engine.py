@@ -460,7 +460,10 @@ class Runs:
 
     def _actor(self) -> nn.Module:
         """The network that acts: the first one the script tracks (a policy, or DQN's Q-network)."""
-        return next(obj for obj in self._tracked.values() if isinstance(obj, nn.Module))
+        networks = [obj for obj in self._tracked.values() if isinstance(obj, nn.Module)]
+        if not networks:
+            raise RuntimeError("evaluation needs the acting network: runs.track() registered none")
+        return networks[0]
 
     def _save_model(self, run: int) -> None:
         """``seed_<s>.pt``: the run's final networks as ``nn.Sequential`` state dicts, and what is
@@ -468,6 +471,8 @@ class Runs:
         job = self.jobs[run]
         networks = {name: obj.linear_state(run) for name, obj in self._tracked.items()
                     if hasattr(obj, "linear_state")}
+        if not networks:  # nothing learned (a test's hand-made loop)
+            return
         model = {"format": 1, "algorithm": job.algorithm, "script": job.script, "env_id": job.args.env_id,
                  "seed": job.seed, "env_steps": int(self.env_steps[run]), "actor": next(iter(networks)),
                  "networks": networks, "config": job.config()}

@@ -38,7 +38,8 @@ def run_in_process(script, *flags: str) -> int:
 def make_runs(script, results: Path, *flags: str, should_stop=lambda: False) -> engine.Runs:
     """The batch of runs of ``script`` with these flags, started, for a test to step by hand."""
     parser = script.parser()
-    args = parser.parse_args([*flags, "--results-dir", str(results)])
+    args = parser.parse_args([*flags, "--results-dir", str(results), "--eval-every", "0",
+                              "--final-eval-episodes", "0"])  # nothing learned, nothing to evaluate
     runs = engine.Runs(parser.jobs(script.train, args), should_stop, lambda steps, returns: None)
     runs.start()
     runs.track()  # the test's policy learns nothing: a checkpoint holds only the random streams

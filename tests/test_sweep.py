@@ -62,7 +62,8 @@ def require_ray() -> None:
 
 
 SLOW_GRID = ["a2c", "--grid", "lr=5e-4,1e-3", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "2",
-             "--total-steps", "1000", "--quiet"]  # each batch of two runs takes about 2 s, asleep
+             "--total-steps", "1000", "--eval-every", "0", "--final-eval-episodes", "0",  # slow too
+             "--quiet"]  # each batch of two runs takes about 2 s, asleep
 
 
 def ray_tasks_on(node) -> list[int]:
