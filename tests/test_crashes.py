@@ -2,14 +2,12 @@
 run, a second Ctrl-C, and faults while a run starts or finishes: through the command line, with
 real signals and real second processes."""
 
-import json
 import os
 import signal
 import subprocess
 from pathlib import Path
 
 import pytest
-import torch
 from helpers import (
     read_json,
     read_rows,
@@ -23,6 +21,7 @@ from helpers import (
 
 import a2c
 import dqn
+import engine
 
 EVALUATIONS = ["--eval-every", "1500", "--final-eval-episodes", "20"]
 KILLABLE = {  # script: (module, results folder, flags); evaluations every 1500 steps, resumed too
@@ -182,28 +181,26 @@ def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
         assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
 
 
-@pytest.mark.parametrize("damage", ["garbage", "truncated"])
-def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path, damage):
-    flags = ["--total-steps", "2000", "--runs", "2", "--results-dir", str(tmp_path), "--quiet"]
-    assert run_in_process(a2c, *flags) == 0
-    folder = tmp_path / "CartPole-v1" / "a2c"
-    info = read_json(folder / "seed_42.json")
-    info["status"] = "interrupted"
-    (folder / "seed_42.json").write_text(json.dumps(info))
-    checkpoint = folder / "seed_42.ckpt"
-    if damage == "garbage":
-        checkpoint.write_bytes(b"not a checkpoint")
-    else:
-        torch.save({"objects": list(range(10000))}, checkpoint)
-        checkpoint.write_bytes(checkpoint.read_bytes()[:1000])
+def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path):
+    """Seed 42's checkpoint is garbage, seed 43's is cut short, seed 44's is fine: the first two fail,
+    each with a line naming its file, and the third resumes and completes."""
+    flags = ["--total-steps", "2000", "--runs", "3", "--results-dir", str(tmp_path), "--quiet"]
+    parser = a2c.parser()
+    jobs = parser.jobs(a2c.train, parser.parse_args(flags))
+    assert engine.execute(jobs, lambda: True, lambda steps, returns: None) == [("interrupted", None)] * 3
+    garbage, cut = jobs[0].files.checkpoint, jobs[1].files.checkpoint
+    garbage.write_bytes(b"not a checkpoint")
+    cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
     result = run_script("a2c.py", *flags)
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
     failed = [line for line in lines if "failed" in line]
-    assert len(failed) == 1 and f"cannot resume from {checkpoint}" in failed[0], lines
-    after = read_json(folder / "seed_42.json")
-    assert after["status"] == "failed" and str(checkpoint) in after["error"]
-    assert read_json(folder / "seed_43.json")["status"] == "completed"
+    assert len(failed) == 2, lines
+    for job, checkpoint, line in zip(jobs, (garbage, cut), failed, strict=False):
+        assert f"cannot resume from {checkpoint}" in line
+        after = read_json(job.files.json)
+        assert after["status"] == "failed" and str(checkpoint) in after["error"]
+    assert read_json(jobs[2].files.json)["status"] == "completed"
 
 
 def test_a_full_disk_at_start_leaves_no_run_saying_running(tmp_path):
@@ -219,16 +216,15 @@ def test_a_full_disk_at_start_leaves_no_run_saying_running(tmp_path):
 
 
 @pytest.mark.parametrize("suffix", [".csv.gz.tmp", ".pt.tmp"])
-def test_a_full_disk_at_the_finish_fails_the_run_and_keeps_its_rows(tmp_path, suffix):
+def test_a_full_disk_at_the_finish_fails_the_run_and_keeps_its_rows(tmp_path, suffix, capsys):
     """The gzipped CSV or the saved model cannot be written: the run fails once, naming the file."""
     folder = tmp_path / "CartPole-v1" / "a2c"
     folder.mkdir(parents=True)
     (folder / f"seed_42{suffix}").symlink_to("/dev/full")
-    result = run_script("a2c.py", "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
-                        "--quiet", "--gzip")
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert f"seed_42{suffix}: No space left on device" in result.stderr
+    assert run_in_process(a2c, "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
+                          "--quiet", "--gzip") == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"seed_42{suffix}: No space left on device" in lines[0], lines
     info = read_json(folder / "seed_42.json")
     assert info["status"] == "failed" and "No space left on device" in info["error"]
     rows = read_rows(folder / "seed_42.csv") if (folder / "seed_42.csv").exists() else None

@@ -248,7 +248,7 @@ def test_the_contract_of_runs_log_and_track(tmp_path, fault, error):
 
 def test_a_run_stopped_before_its_first_episode_resumes_from_its_checkpoint_at_episode_0(tmp_path):
     parser = a2c.parser()
-    flags = ["--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path / "a"), "--quiet"]
+    flags = ["--total-steps", "1500", "--runs", "2", "--results-dir", str(tmp_path / "a"), "--quiet"]
     jobs = parser.jobs(a2c.train, parser.parse_args(flags))
     assert engine.execute(jobs, lambda: True, lambda steps, returns: None) == [("interrupted", None)] * 2
     assert all(job.files.checkpoint.exists() and not read_rows(job.files.csv) for job in jobs)
