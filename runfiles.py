@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import torch
 
@@ -124,6 +125,13 @@ class RunFiles:
                 self.path(suffix).unlink(missing_ok=True)
 
 
+def cut_and_open(path: Path, lines: list[str]) -> TextIO:
+    """Rewrite ``path`` as ``lines`` and open it to append (a CSV cut back to a checkpoint)."""
+    with writing(path):
+        path.write_text("".join(lines))
+        return path.open("a")
+
+
 def save_atomically(obj: dict, path: Path) -> None:
     """``torch.save`` to ``path`` through a temporary file and a rename. Serialised in memory
     first, so that a full disk is an ``OSError`` of the write (torch's writer says less)."""
@@ -165,36 +173,25 @@ class RunRecord:
         files = self.files
         with writing(files.folder):
             files.folder.mkdir(parents=True, exist_ok=True)
+        lines, evaluations = [], []  # what is kept of the CSVs: their header, then rows up to the checkpoint
         if self._resumed is not None:
             try:
                 old = json.loads(files.json.read_text())
                 self.info.update(start_time=old["start_time"],
                                  resumed_at_episode=old.get("resumed_at_episode", []) + [self._resumed])
                 lines = files.csv.read_text().splitlines(keepends=True)[: 1 + self._resumed]
+                if self._evaluates and files.eval_csv.exists():
+                    evaluations = files.eval_csv.read_text().splitlines(keepends=True)
+                    evaluations = evaluations[: 1 + self._evaluations]
             except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise RunFileError(f"cannot resume: {files.json} or {files.csv} is unreadable "
-                                   f"({exc})") from None
-            if lines:  # the header, then the rows up to the checkpoint's episode
+                raise RunFileError(f"cannot resume: a file of {files.folder / f'seed_{files.seed}'} is "
+                                   f"unreadable ({exc})") from None
+            if lines:
                 self.metrics = tuple(lines[0].rstrip("\n").split(",")[len(CSV_COLUMNS):-1])
-            with writing(files.csv):
-                files.csv.write_text("".join(lines))
-                self._csv = files.csv.open("a")
-        else:
-            with writing(files.csv):
-                self._csv = files.csv.open("w")
+        self._csv = cut_and_open(files.csv, lines)
         if self._evaluates:
-            self._start_evaluations()
+            self._eval_csv = cut_and_open(files.eval_csv, evaluations or [",".join(EVAL_COLUMNS) + "\n"])
         self.write_info()
-
-    def _start_evaluations(self) -> None:
-        path = self.files.eval_csv
-        lines = []
-        if self._resumed is not None and path.exists():
-            with writing(path):
-                lines = path.read_text().splitlines(keepends=True)[: 1 + self._evaluations]
-        with writing(path):
-            path.write_text("".join(lines) or ",".join(EVAL_COLUMNS) + "\n")
-            self._eval_csv = path.open("a")
 
     def eval_row(self, env_steps: int, summary: dict, final: bool) -> None:
         """One evaluation; the final one also goes into the JSON (``final_evaluation``)."""
