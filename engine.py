@@ -458,12 +458,16 @@ class Runs:
         for name, value in scalars.items():
             self._boards[run].add_scalar(f"{group}/{name}", value, int(self.env_steps[run]))
 
+    def _actor_name(self) -> str | None:
+        """The tracked network that acts: the first one the script tracks (a policy, or DQN's
+        Q-network); None when it tracks none."""
+        return next((name for name, obj in self._tracked.items() if isinstance(obj, nn.Module)), None)
+
     def _actor(self) -> nn.Module:
-        """The network that acts: the first one the script tracks (a policy, or DQN's Q-network)."""
-        networks = [obj for obj in self._tracked.values() if isinstance(obj, nn.Module)]
-        if not networks:
+        name = self._actor_name()
+        if name is None:
             raise RuntimeError("evaluation needs the acting network: runs.track() registered none")
-        return networks[0]
+        return self._tracked[name]
 
     def _save_model(self, run: int) -> None:
         """``seed_<s>.pt``: the run's final networks as ``nn.Sequential`` state dicts, and what is
@@ -474,7 +478,7 @@ class Runs:
         if not networks:  # nothing learned (a test's hand-made loop)
             return
         model = {"format": 1, "algorithm": job.algorithm, "script": job.script, "env_id": job.args.env_id,
-                 "seed": job.seed, "env_steps": int(self.env_steps[run]), "actor": next(iter(networks)),
+                 "seed": job.seed, "env_steps": int(self.env_steps[run]), "actor": self._actor_name(),
                  "networks": networks, "config": job.config()}
         try:
             self.records[run].save_model(model)

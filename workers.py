@@ -197,34 +197,26 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
                 if i in results:
                     continue
                 if number in started:
-                    status = mark_dead(jobs[i], f"its worker process died (exit code "
-                                                f"{exit_codes.get(started[number])})")
-                    results[i] = Outcome(jobs[i], status, read_error(jobs[i]))
+                    results[i] = mark_dead(jobs[i], f"its worker process died (exit code "
+                                                    f"{exit_codes.get(started[number])})")
                 else:
                     results[i] = Outcome(jobs[i], "failed", "not run: the worker processes died")
     return [results[i] for i in sorted(results)]
 
 
-def mark_dead(job: Job, error: str) -> str:
+def mark_dead(job: Job, error: str) -> Outcome:
     """Record in a run's JSON that its process was killed: ``interrupted`` (resumable) when it has a
-    checkpoint, else ``failed``. Returns the status."""
+    checkpoint, else ``failed``. Returns that outcome."""
     status = "interrupted" if job.files.checkpoint.exists() else "failed"
+    if status == "interrupted":
+        error += "; the same command resumes it from its last checkpoint"
     try:
         info = json.loads(job.files.json.read_text())
     except (OSError, ValueError):
-        return status
-    if status == "interrupted":
-        error += "; the same command resumes it from its last checkpoint"
+        return Outcome(job, status, error)
     info.update(status=status, error=error, end_time=now())
     write_json(job.files.json, info)
-    return status
-
-
-def read_error(job: Job) -> str | None:
-    try:
-        return json.loads(job.files.json.read_text()).get("error")
-    except (OSError, ValueError):
-        return None
+    return Outcome(job, status, error)
 
 
 def summarize(outcomes: list[Outcome], interrupted: bool, signum: int | None) -> int:
