@@ -20,9 +20,9 @@ ENTROPY_COEF = 0.01  # default beta; why this value: see the README
 
 def losses(policy: common.StackedMLP, value: common.StackedMLP,
            episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Actor and critic losses of each run's episode ``(G,)``, and the policy's entropy per step
+    """Actor and critic losses of each episode ``(G,)``, and the policy's entropy per step
     ``(G, P)``."""
-    args = episodes.args  # each run's flags, (G,)
+    args = episodes.args  # each episode's run's flags, (G,)
     observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then zeros
 
     # Critic: V(s_0) .. V(s_T) in one pass, then the n-step targets from detached values.
@@ -51,14 +51,15 @@ def train(runs: engine.Runs) -> None:
     optimizer = common.Adam([*policy.parameters(), *value.parameters()], lr=runs.args.lr)
     runs.track(policy=policy, value=value, optimizer=optimizer)
 
-    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
-    # then takes one update on it: the gradient of its own loss (the sum over runs keeps them apart).
+    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy;
+    # after M of them (--episodes-per-update) it takes one update on the sum of their losses: the
+    # gradient of its own loss (the sum over runs and episodes keeps the runs apart).
     for episodes in runs.episodes(policy):
         policy_loss, value_loss, entropy = losses(policy, value, episodes)
         optimizer.zero_grad()
         (policy_loss + value_loss).sum().backward()
         optimizer.step(episodes.members)
-        runs.log(episodes.members, policy_loss=policy_loss, value_loss=value_loss,
+        runs.log(episodes.rows, policy_loss=policy_loss, value_loss=value_loss,
                  entropy=episodes.mean(entropy))
 
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 EXIT_FAILED, EXIT_USAGE = 1, 2
+STOP_AFTER_UPDATES = 100  # --stop-grad-norm: this many consecutive updates below EPS end a run
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -95,9 +96,10 @@ def add_run_flags(parser: argparse.ArgumentParser) -> None:
 
 def build_parser(
     algorithm: str, description: str, n_step: bool = False, entropy_coef: float | None = None,
-    lr: float = 5e-4,
+    lr: float = 5e-4, policy_gradient: bool = True,
 ) -> ArgumentParser:
-    """The command line of one algorithm script. Defaults are the report's experiment."""
+    """The command line of one algorithm script. Defaults are the report's experiment;
+    ``policy_gradient``: the inputs M and epsilon of the report's Algorithms 1-2 too."""
     parser = ArgumentParser(prog=f"{algorithm}.py", description=description, formatter_class=HelpFormatter)
     parser.add_argument("--env-id", default="CartPole-v1",
                         help="gymnasium environment (discrete actions, flat Box observations)")
@@ -118,6 +120,14 @@ def build_parser(
     if entropy_coef is not None:
         parser.add_argument("--entropy-coef", type=nonnegative_float, default=entropy_coef,
                             help="weight beta of the entropy bonus")
+    if policy_gradient:
+        parser.add_argument("--episodes-per-update", type=positive_int, default=1, metavar="M",
+                            help="episodes each run samples with its current policy before one update "
+                                 "on the sum of their losses")
+        parser.add_argument("--stop-grad-norm", type=nonnegative_float, default=0.0, metavar="EPS",
+                            help="a run completes early once the norm of its policy's gradient has "
+                                 f"stayed below EPS for {STOP_AFTER_UPDATES} consecutive updates (the "
+                                 "reason goes into its JSON); 0: never")
     parser.add_argument("--eval-every", type=nonnegative_int, default=50_000, metavar="STEPS",
                         help="evaluate the policy at the first episode end after every this many env "
                              "steps, in environments of its own, acting greedily (the most probable "

@@ -289,33 +289,35 @@ def padded_length(steps: int) -> int:
 
 @dataclass
 class Episodes:
-    """One finished episode ``s_0, a_0, r_0, ..., s_T`` of each of G runs, padded with zeros to the
-    same number of steps P."""
+    """Finished episodes ``s_0, a_0, r_0, ..., s_T`` of the runs of a batch, one per row, padded with
+    zeros to the same number of steps P: G rows, ``--episodes-per-update`` of them for each run
+    that updates now (one by default)."""
 
-    members: list[int]  # the G runs' indices in the batch
-    runs: torch.Tensor | None  # the same as a tensor, for the networks; None: every run, in order
+    members: list[int]  # the runs that update on these episodes: their indices in the batch, sorted
+    rows: list[int]  # each row's run (a run's episodes are consecutive rows, in the order played)
+    runs: torch.Tensor | None  # ``rows`` as a tensor, for the networks; None: every run once, in order
     observations: torch.Tensor  # (G, P + 1, obs_dim) float32: s_0 .. s_T, s_T the state after the last step
     actions: torch.Tensor  # (G, P) int64
     mask: torch.Tensor  # (G, P) float32: 1 on the episode's steps, 0 on the padding
     rewards: list[np.ndarray]  # G arrays (T_g,) float32
     terminated: list[bool]  # True: s_T is terminal; False: the episode was truncated (time limit)
-    args: SimpleNamespace  # each run's flags, arrays (G,)
+    args: SimpleNamespace  # each row's run's flags, arrays (G,)
 
     @classmethod
-    def of(cls, members: list[int], batch_size: int, observations: list[np.ndarray],
+    def of(cls, rows: list[int], batch_size: int, observations: list[np.ndarray],
            actions: list[np.ndarray], rewards: list[np.ndarray], terminated: list[bool],
            args: SimpleNamespace) -> Episodes:
-        """The episodes of runs ``members`` of a batch of ``batch_size`` runs, padded to the longest
-        ``padded_length``: ``observations[g]`` is ``(T_g + 1, obs_dim)``, ``actions[g]`` and
-        ``rewards[g]`` are ``(T_g,)``."""
+        """The episodes of runs ``rows`` (one row each) of a batch of ``batch_size`` runs, padded to
+        the longest ``padded_length``: ``observations[g]`` is ``(T_g + 1, obs_dim)``, ``actions[g]``
+        and ``rewards[g]`` are ``(T_g,)``."""
         P = max(padded_length(len(a)) for a in actions)
-        G, obs_dim = len(members), observations[0].shape[-1]
+        G, obs_dim = len(rows), observations[0].shape[-1]
         obs = np.zeros((G, P + 1, obs_dim), dtype=np.float32)
         act, mask = np.zeros((G, P), dtype=np.int64), np.zeros((G, P), dtype=np.float32)
         for g, (o, a) in enumerate(zip(observations, actions, strict=True)):
             obs[g, : len(a) + 1], act[g, : len(a)], mask[g, : len(a)] = o, a, 1.0
-        every_run = list(members) == list(range(batch_size))
-        return cls(members=list(members), runs=None if every_run else torch.tensor(members),
+        every_run = list(rows) == list(range(batch_size))
+        return cls(members=sorted(set(rows)), rows=list(rows), runs=None if every_run else torch.tensor(rows),
                    observations=torch.from_numpy(obs), actions=torch.from_numpy(act),
                    mask=torch.from_numpy(mask), rewards=[np.asarray(r, dtype=np.float32) for r in rewards],
                    terminated=list(terminated), args=args)

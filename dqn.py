@@ -183,7 +183,7 @@ def variant(args: argparse.Namespace) -> str:
 
 def parser() -> cli.ArgumentParser:
     """The command line: the shared flags and DQN's."""
-    p = cli.build_parser("dqn", __doc__, lr=2.5e-4)
+    p = cli.build_parser("dqn", __doc__, lr=2.5e-4, policy_gradient=False)
     p.add_argument("--replay", action=argparse.BooleanOptionalAction, default=True,
                    help="experience replay")
     p.add_argument("--target-network", action=argparse.BooleanOptionalAction, default=True,

@@ -37,6 +37,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 from torch import nn
 
 import evaluation
+from cli import STOP_AFTER_UPDATES
 from common import Episodes
 from planning import RUN_FLAGS, Job
 from runfiles import RunFileError, RunRecord, now
@@ -101,7 +102,11 @@ class Runs:
         self._obs = np.zeros((self.size, self.obs_dim), dtype=np.float32)  # each run's current observation
         self._return = np.zeros(self.size)  # of each run's current episode
         self._length = np.zeros(self.size, dtype=np.int64)
-        self._metrics: dict[int, dict] = {}  # the logged metrics of episodes that just ended
+        self._metrics: dict[int, list[dict]] = {}  # the logged metrics of episodes that just ended
+        self._finished: list[list[tuple[int, int, float, int]]] = [[] for _ in jobs]  # their rows to be:
+        # (episode, env steps after it, return, length) of each ended episode not yet written
+        self._small_grads = np.array([c.get("small_grads", 0) if c else 0 for c in self._checkpoints])
+        self._stop_reasons: list[str | None] = [None] * self.size  # why a run completes early
         self._vector: CartPoleVectorEnv | None = None  # step-wise CartPole runs, in one vector env
         self.in_episode = np.zeros(self.size, dtype=bool)  # step-wise stepping: whose episode runs
         self.stepped = np.zeros(self.size, dtype=bool)  # ... and who took the last step
@@ -138,16 +143,29 @@ class Runs:
     def episodes(self, policy: nn.Module) -> Iterator[Episodes]:
         """Rounds in which every running run samples one whole episode with ``policy`` (its own
         net of it), until every run has taken its ``--total-steps`` (or a stop is requested, between
-        two rounds). Each round is one ``Episodes``, padded to the power of two of its longest
-        episode. The script updates and logs, then asks for the next round, which writes the rows."""
+        two updates). A run that has its ``--episodes-per-update`` episodes since its last update
+        updates now: they are yielded, one ``Episodes`` for all such runs of the round, padded to
+        the power of two of its longest episode. The script updates and logs, then asks for the
+        next round, which writes the rows."""
         self._begin()
+        per_update = getattr(self.args, "episodes_per_update", np.ones(self.size, dtype=np.int64))
+        waiting: list[list[tuple]] = [[] for _ in range(self.size)]  # each run's episodes since its update
         while True:
-            runs = self._runs_to_continue()
+            runs = self._runs_to_continue(unfinished=[k for k in range(self.size) if waiting[k]])
             if not runs:
                 return
-            collected = self._collect(policy, runs)
-            yield collected
-            self._end_episodes(runs)
+            for k, episode in zip(runs, self._collect(policy, runs), strict=True):
+                waiting[k].append(episode)
+            updating = [k for k in runs if len(waiting[k]) == per_update[k]]
+            if not updating:
+                continue
+            rows = [k for k in updating for _ in waiting[k]]
+            args = SimpleNamespace(**{name: values[rows] for name, values in vars(self.args).items()})
+            played = [episode for k in updating for episode in waiting[k]]
+            yield Episodes.of(rows, self.size, *map(list, zip(*played, strict=True)), args)
+            for k in updating:
+                waiting[k] = []
+            self._end_episodes(updating)
 
     def first_observations(self) -> np.ndarray:
         """Start every running run's first episode; returns each run's observation ``(R, obs_dim)``.
@@ -197,8 +215,8 @@ class Runs:
         the next round (``episodes``) or the next steps (``next_episodes``) are asked for, after the
         update."""
         values = {name: m.tolist() if hasattr(m, "tolist") else list(m) for name, m in metrics.items()}
-        for g, k in enumerate(np.asarray(runs).tolist()):
-            self._metrics[k] = {name: v[g] for name, v in values.items()}
+        for g, k in enumerate(np.asarray(runs).tolist()):  # a run's several episodes come in order
+            self._metrics.setdefault(k, []).append({name: v[g] for name, v in values.items()})
 
     def next_episodes(self) -> np.ndarray:
         """Write the rows of the episodes logged since the last call, then start the next episode of
@@ -207,6 +225,9 @@ class Runs:
         if not ended:
             return self._obs
         self.in_episode[ended] = False
+        for k in ended:
+            self._finished[k].append((int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
+                                      int(self._length[k])))
         self._end_episodes(ended)
         self._obs = self._obs.copy()  # the caller's copy holds the episodes' last observations
         if not self._stop_requested():
@@ -320,8 +341,11 @@ class Runs:
         if self._stop_now is not None and self._stop_now.now:
             raise StopNow
 
-    def _runs_to_continue(self) -> list[int]:
-        return [] if self._stop_requested() else [k for k in range(self.size) if self.status[k] == "running"]
+    def _runs_to_continue(self, unfinished: list[int] = ()) -> list[int]:
+        """The runs still going; once a stop is asked for, only those of ``unfinished`` (runs that
+        have played some of their ``--episodes-per-update`` episodes, so that they update first)."""
+        going = [k for k in range(self.size) if self.status[k] == "running"]
+        return [k for k in going if k in unfinished] if self._stop_requested() else going
 
     def _start_episode(self, run: int) -> None:
         self._obs[run], _ = self.envs[run].reset(seed=self.jobs[run].seed if self._first_reset[run] else None)
@@ -333,8 +357,10 @@ class Runs:
         self._return[run], self._length[run] = 0.0, 0
         self.in_episode[run] = True
 
-    def _collect(self, policy: nn.Module, runs: list[int]) -> Episodes:
-        """One whole episode of each of ``runs``, all stepping together."""
+    def _collect(self, policy: nn.Module, runs: list[int]) -> list[tuple]:
+        """One whole episode of each of ``runs``, all stepping together: for each run, its
+        observations ``(T + 1, obs_dim)``, actions ``(T,)``, rewards ``(T,)`` and whether s_T is
+        terminal."""
         limit = self.envs[0].spec.max_episode_steps if self.envs[0].spec else None
         capacity = limit or 1024
         obs_buf = np.zeros((self.size, capacity + 1, self.obs_dim), dtype=np.float32)
@@ -375,38 +401,46 @@ class Runs:
             self.env_steps[k] += lengths[k]
             self._length[k] = lengths[k]
             self.in_episode[k] = False
-        args = SimpleNamespace(**{name: values[runs] for name, values in vars(self.args).items()})
-        return Episodes.of(runs, self.size, [obs_buf[k, : lengths[k] + 1] for k in runs],
-                           [act_buf[k, : lengths[k]] for k in runs], [rew_buf[k, : lengths[k]] for k in runs],
-                           [terminated[k] for k in runs], args)
+            self._finished[k].append((int(self.episode[k]), int(self.env_steps[k]), float(returns[k]),
+                                      lengths[k]))
+        return [(obs_buf[k, : lengths[k] + 1], act_buf[k, : lengths[k]], rew_buf[k, : lengths[k]],
+                 terminated[k]) for k in runs]
 
     def _end_episodes(self, runs: list[int]) -> None:
-        """Check the update for non-finite values, then write each run's row; a run that has its
-        steps completes, one with a non-finite value fails."""
+        """Check the update for non-finite values, then write the rows of each run's episodes since
+        its last update; a run that has its steps (or whose gradient stays small, with
+        ``--stop-grad-norm``) completes, one with a non-finite value fails."""
         finite = self._finite_parameters()
         for k in runs:
-            if k not in self._metrics:
+            ended, metrics = self._finished[k], self._metrics.pop(k, [])
+            self._finished[k] = []
+            if len(metrics) != len(ended):
                 raise RuntimeError("the training loop must log every episode of every run")
-            metrics = self._metrics.pop(k)
-            where = f"episode {self.episode[k]} (env step {self.env_steps[k]})"
-            bad = [f"{name} is {value}" for name, value in metrics.items()
-                   if value is not None and not math.isfinite(value)]
-            if bad or not finite[k]:
-                error = bad[0] if bad else "a network parameter is not finite after the update of"
-                self._end(k, "failed", f"{error} {'at ' if bad else ''}{where}")
-                continue
-            self._logged[k] = (int(self.episode[k]), int(self.env_steps[k]))
-            if self._boards:
-                self._board(k, {"episode_return": float(self._return[k]),
-                                "episode_length": int(self._length[k]),
-                                **{n: v for n, v in metrics.items() if v is not None}}, "train")
-            self.records[k].row(int(self.episode[k]), int(self.env_steps[k]), float(self._return[k]),
-                                int(self._length[k]), metrics, self.wall_seconds(k))
-            self._progress(k, float(self._return[k]))
+            for (episode, env_steps, episode_return, length), row_metrics in zip(ended, metrics, strict=True):
+                bad = [f"{name} is {value}" for name, value in row_metrics.items()
+                       if value is not None and not math.isfinite(value)]
+                if bad:
+                    self._end(k, "failed", f"{bad[0]} at episode {episode} (env step {env_steps})")
+                    break
+                if not finite[k]:  # the update is bad: none of its episodes' rows is written
+                    last, last_steps = ended[-1][:2]
+                    self._end(k, "failed", "a network parameter is not finite after the update of "
+                              f"episode {last} (env step {last_steps})")
+                    break
+                self._logged[k] = (episode, env_steps)
+                if self._boards:
+                    self._board(k, {"episode_return": episode_return, "episode_length": length,
+                                    **{n: v for n, v in row_metrics.items() if v is not None}}, "train",
+                                env_steps)
+                self.records[k].row(episode, env_steps, episode_return, length, row_metrics,
+                                    self.wall_seconds(k))
+                self._progress(k, episode_return, env_steps)
         going = [k for k in runs if self.status[k] == "running"]
         for k in going:  # the rows on disk before a run completes or the next episode starts
             self.records[k].flush()
-        completing = [k for k in going if self.env_steps[k] >= self.args.total_steps[k]]
+        self._check_gradient_norms(going)
+        completing = [k for k in going
+                      if self.env_steps[k] >= self.args.total_steps[k] or self._stop_reasons[k]]
         self._evaluate([k for k in going if k not in completing and self.env_steps[k] >= self._next_eval[k]])
         self._evaluate([k for k in completing if self.args.final_eval_episodes[k]], final=True)
         for k in going:
@@ -454,9 +488,27 @@ class Runs:
                 self._evals_done[k] += 1
                 self._next_eval[k] = (self.env_steps[k] // every + 1) * every
 
-    def _board(self, run: int, scalars: dict, group: str) -> None:
+    def _board(self, run: int, scalars: dict, group: str, env_steps: int | None = None) -> None:
+        step = int(self.env_steps[run]) if env_steps is None else env_steps
         for name, value in scalars.items():
-            self._boards[run].add_scalar(f"{group}/{name}", value, int(self.env_steps[run]))
+            self._boards[run].add_scalar(f"{group}/{name}", value, step)
+
+    def _check_gradient_norms(self, runs: list[int]) -> None:
+        """``--stop-grad-norm EPS``: count each run's consecutive updates whose policy gradient (the
+        acting network's, as the update left it) has a norm below EPS; after ``STOP_AFTER_UPDATES``
+        of them the run has converged and completes."""
+        eps = getattr(self.args, "stop_grad_norm", None)
+        runs = [k for k in runs if eps is not None and eps[k] > 0]
+        if not runs:
+            return
+        index = torch.tensor(runs)
+        grads = [p.grad.index_select(0, index).flatten(1) for p in self._actor().parameters()]
+        norms = torch.linalg.vector_norm(torch.cat(grads, 1), dim=1).tolist()
+        for k, norm in zip(runs, norms, strict=True):
+            self._small_grads[k] = self._small_grads[k] + 1 if norm < eps[k] else 0
+            if self._small_grads[k] >= STOP_AFTER_UPDATES:
+                self._stop_reasons[k] = (f"converged: the policy gradient's norm stayed below {eps[k]:g} for "
+                                         f"{STOP_AFTER_UPDATES} consecutive updates (--stop-grad-norm)")
 
     def _actor_name(self) -> str | None:
         """The tracked network that acts: the first one the script tracks (a policy, or DQN's
@@ -497,8 +549,8 @@ class Runs:
             self._finite = torch.isfinite(flat).all(1).numpy()
         return self._finite
 
-    def _progress(self, run: int, episode_return: float) -> None:
-        steps = min(int(self.env_steps[run]), int(self.args.total_steps[run]))
+    def _progress(self, run: int, episode_return: float, env_steps: int) -> None:
+        steps = min(env_steps, int(self.args.total_steps[run]))
         self._pending_steps += steps - self._reported[run]
         self._reported[run] = steps
         self._pending_returns.append(episode_return)
@@ -513,6 +565,8 @@ class Runs:
         self.in_episode[run] = False
         counters = {"env_steps": int(self.env_steps[run]), "episodes": int(self.episode[run]),
                     "wall_seconds": round(self.wall_seconds(run), 3)}
+        if status == "completed" and self._stop_reasons[run]:
+            counters["stop_reason"] = self._stop_reasons[run]
         try:
             self.records[run].finish(status, error, compress=bool(self.jobs[run].args.gzip), **counters)
         except RunFileError as exc:
@@ -533,7 +587,8 @@ class Runs:
                 "objects": {name: obj.run_state(run) for name, obj in self._tracked.items()},
                 "rng": self.rngs[run].bit_generator.state,
                 "env_rng": None if self._first_reset[run] else env.unwrapped.np_random.bit_generator.state,
-                "evals_done": int(self._evals_done[run]), "next_eval": float(self._next_eval[run])}
+                "evals_done": int(self._evals_done[run]), "next_eval": float(self._next_eval[run]),
+                "small_grads": int(self._small_grads[run])}
 
     def _restore(self, run: int, state: dict) -> None:
         for name, obj in self._tracked.items():

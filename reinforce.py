@@ -16,8 +16,8 @@ import engine
 
 
 def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor]:
-    """Policy loss of each run's episode ``(G,)``, and the policy's entropy per step ``(G, P)``."""
-    args = episodes.args  # each run's flags, (G,)
+    """Policy loss of each episode ``(G,)``, and the policy's entropy per step ``(G, P)``."""
+    args = episodes.args  # each episode's run's flags, (G,)
     observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then zeros
 
     # Monte-Carlo estimate of Q(s_t, a_t): the discounted reward-to-go G_t.
@@ -37,14 +37,15 @@ def train(runs: engine.Runs) -> None:
     optimizer = common.Adam(policy.parameters(), lr=runs.args.lr)
     runs.track(policy=policy, optimizer=optimizer)
 
-    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy,
-    # then takes one update on it: the gradient of its own loss (the sum over runs keeps them apart).
+    # Each round, every run samples one whole trace s_0, a_0, r_0, ..., s_T with its current policy;
+    # after M of them (--episodes-per-update) it takes one update on the sum of their losses: the
+    # gradient of its own loss (the sum over runs and episodes keeps the runs apart).
     for episodes in runs.episodes(policy):
         policy_loss, entropy = losses(policy, episodes)
         optimizer.zero_grad()
         policy_loss.sum().backward()
         optimizer.step(episodes.members)
-        runs.log(episodes.members, policy_loss=policy_loss, entropy=episodes.mean(entropy))
+        runs.log(episodes.rows, policy_loss=policy_loss, entropy=episodes.mean(entropy))
 
 
 def parser() -> cli.ArgumentParser:

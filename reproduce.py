@@ -2,8 +2,9 @@
 Figure 2 with their seeds, then the figures and the summary.
 
     python reproduce.py                       # 8 x 5 runs x 1M steps, then plot_results
+    python reproduce.py --seeds 20            # 8 x 20 runs: the committed results
     python reproduce.py --total-steps 100000  # a quicker, smaller version
-    python reproduce.py --ablations           # and then the README's three ablation sweeps
+    python reproduce.py --ablations           # and then the README's four ablation sweeps
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
 rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
@@ -11,8 +12,9 @@ trained in batches (the seeds of each script together) by --workers processes be
 bar. CSVs are gzipped when their run completes.
 With the default --results-dir, the summary tables in README.md are regenerated too.
 
-The ablations are sweeps (sweep.py) of 5 settings x the same seeds: the n-step depth of AC and of
-A2C, and the entropy coefficient of A2C + entropy, drawn by plot_results.py --sweep.
+The ablations are sweeps (sweep.py), each setting with --ablation-seeds seeds: the n-step depth of AC
+and of A2C, and the entropy coefficient and the episodes per update of A2C + entropy, drawn by
+plot_results.py --sweep.
 
 A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
 (compare.py): identical rows, or final returns that agree statistically, or that differ.
@@ -49,6 +51,7 @@ ABLATIONS = [  # (script, --grid); sweeps over the same flag share one figure
     ("actor_critic", "n_step=1,2,5,10,20"),
     ("a2c", "n_step=1,2,5,10,20"),
     ("a2c_entropy", "entropy_coef=0,0.001,0.01,0.05,0.1"),
+    ("a2c_entropy", "episodes_per_update=1,4,16"),
 ]
 
 
@@ -59,8 +62,8 @@ def ablation_name(script: str, grid: str) -> str:
 def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     """The ablation sweeps (each run with ``run_flags``, as in the main experiment), then their
     figures; returns the exit status."""
-    flags = [*run_flags, "--workers", str(args.workers), *(["--force"] if args.force else []),
-             *(["--quiet"] if args.quiet else [])]
+    flags = [*run_flags, "--runs", str(args.ablation_seeds), "--workers", str(args.workers),
+             *(["--force"] if args.force else []), *(["--quiet"] if args.quiet else [])]
     folders: dict[str, list[str]] = {}
     for script, grid in ABLATIONS:
         flag, name = grid.split("=")[0], ablation_name(script, grid)
@@ -80,10 +83,13 @@ def build_parser() -> cli.ArgumentParser:
                                    formatter_class=cli.HelpFormatter)
     parser.add_argument("--total-steps", type=cli.positive_int, default=1_000_000,
                         help="environment steps per run")
-    parser.add_argument("--runs", type=cli.positive_int, default=5, help="seeded runs per algorithm")
+    parser.add_argument("--seeds", type=cli.positive_int, default=5,
+                        help="seeded runs per method (the report's protocol: 5; the committed results: 20)")
     parser.add_argument("--seed", type=cli.nonnegative_int, default=42, help="seed of the first run")
     parser.add_argument("--ablations", action="store_true",
-                        help="then run and draw the ablation sweeps (75 more runs)")
+                        help="then run and draw the ablation sweeps (18 settings)")
+    parser.add_argument("--ablation-seeds", type=cli.positive_int, default=10,
+                        help="seeded runs per setting of each ablation sweep")
     parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
                         help="end with a verdict on each method against the runs in DIR (compare.py) "
                              "(default: this project's results/, unless --results-dir is results/ itself)")
@@ -95,13 +101,13 @@ def main() -> None:
     parser = build_parser()
     args = parser.parse_args()
     cli.check_numerics(parser)
-    flags = ["--total-steps", str(args.total_steps), "--runs", str(args.runs), "--seed", str(args.seed),
+    flags = ["--total-steps", str(args.total_steps), "--seed", str(args.seed),
              "--results-dir", str(args.results_dir), "--checkpoint-every", str(args.checkpoint_every),
              "--gzip"]
     jobs = []
     for script, extra in EXPERIMENTS:
         script_parser = script.parser()
-        script_args = script_parser.parse_args(flags + extra)
+        script_args = script_parser.parse_args([*flags, "--runs", str(args.seeds), *extra])
         jobs += script_parser.jobs(script.train, script_args)
     root = Path(__file__).resolve().parent
     in_repo = args.results_dir.resolve() == root / "results"

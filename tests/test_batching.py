@@ -136,8 +136,8 @@ def pad_to(episodes: common.Episodes, P: int) -> common.Episodes:
     obs = torch.zeros(G, P + 1, episodes.observations.shape[-1])
     actions, mask = torch.zeros(G, P, dtype=torch.int64), torch.zeros(G, P)
     obs[:, : P0 + 1], actions[:, :P0], mask[:, :P0] = episodes.observations, episodes.actions, episodes.mask
-    return common.Episodes(episodes.members, episodes.runs, obs, actions, mask, episodes.rewards,
-                           episodes.terminated, episodes.args)
+    return common.Episodes(episodes.members, episodes.rows, episodes.runs, obs, actions, mask,
+                           episodes.rewards, episodes.terminated, episodes.args)
 
 
 @pytest.mark.parametrize("script", [reinforce, actor_critic, a2c, a2c_entropy])

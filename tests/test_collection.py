@@ -25,10 +25,10 @@ def test_each_runs_actions_follow_the_softmax_of_its_own_logits(tmp_path):
     runs = make_runs(a2c, tmp_path, "--runs", "3", "--total-steps", "20000")
     counts = np.zeros((3, 2))
     for episodes in runs.episodes(constant_policy(logits)):
-        for g, r in enumerate(episodes.members):
+        for g, r in enumerate(episodes.rows):
             T = int(episodes.lengths[g])
             counts[r] += np.bincount(episodes.actions[g, :T].numpy(), minlength=2)
-        runs.log(episodes.members, loss=torch.zeros(len(episodes.members)))
+        runs.log(episodes.rows, loss=torch.zeros(len(episodes.rows)))
     for r, row in enumerate(logits):
         p = torch.softmax(torch.tensor(row), -1).numpy()
         n = counts[r].sum()

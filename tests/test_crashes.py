@@ -24,10 +24,12 @@ import dqn
 import engine
 
 EVALUATIONS = ["--eval-every", "1500", "--final-eval-episodes", "20"]
-KILLABLE = {  # script: (module, results folder, flags); evaluations every 1500 steps, resumed too
-    "a2c.py": (a2c, "a2c", ["--total-steps", "15000", *EVALUATIONS]),
-    "dqn.py": (dqn, "dqn_replay_target", ["--total-steps", "6000", "--learning-starts", "500",
-                                          "--train-freq", "4", "--target-update", "100", *EVALUATIONS]),
+KILLABLE = {  # name: (script, module, results folder, flags); evaluations every 1500 steps, resumed too
+    "a2c": ("a2c.py", a2c, "a2c", ["--total-steps", "15000", *EVALUATIONS]),
+    "a2c M=3": ("a2c.py", a2c, "a2c", ["--total-steps", "15000", "--episodes-per-update", "3", *EVALUATIONS]),
+    "dqn": ("dqn.py", dqn, "dqn_replay_target", ["--total-steps", "6000", "--learning-starts", "500",
+                                                 "--train-freq", "4", "--target-update", "100",
+                                                 *EVALUATIONS]),
 }
 
 
@@ -47,7 +49,7 @@ def uninterrupted(tmp_path_factory):
 
     def rows(script: str) -> dict:
         if script not in made:
-            module, name, steps = KILLABLE[script]
+            _, module, name, steps = KILLABLE[script]
             results = tmp_path_factory.mktemp("uninterrupted")
             assert run_in_process(module, "--results-dir", str(results), "--quiet", *steps, *BATCH) == 0
             made[script] = rows_of(results / "CartPole-v1" / name)
@@ -60,11 +62,11 @@ def uninterrupted(tmp_path_factory):
 def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script, uninterrupted):
     """A batch of two runs interrupted together; the same command resumes both, and their rows are
     those of runs never interrupted. DQN's replay buffers and target networks are restored too."""
-    _, name, steps = KILLABLE[script]
+    script_file, _, name, steps = KILLABLE[script]
     flags = [*steps, *BATCH]
     folder = tmp_path / "CartPole-v1" / name
     csvs = [folder / "seed_3.csv", folder / "seed_4.csv"]
-    proc = start(script, tmp_path, *flags)
+    proc = start(script_file, tmp_path, *flags)
     wait_for_rows(csvs, 100)
     assert stop(proc, signal.SIGINT) == 130, proc.stderr.read()
     interrupted_at = []
@@ -77,7 +79,7 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, 
         assert int(rows[-1]["env_steps"]) == info["env_steps"] < int(steps[1])
         interrupted_at.append(len(rows))
     # the same command again continues from the last finished episodes ...
-    resumed = run_script(script, "--results-dir", str(tmp_path), "--quiet", *flags)
+    resumed = run_script(script_file, "--results-dir", str(tmp_path), "--quiet", *flags)
     assert resumed.returncode == 0 and "resuming" in resumed.stderr
     for seed, episodes in zip((3, 4), interrupted_at, strict=True):
         info = read_json(folder / f"seed_{seed}.json")
@@ -89,17 +91,17 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, 
 
 @pytest.mark.parametrize("script", KILLABLE)
 def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, script, uninterrupted):
-    _, name, steps = KILLABLE[script]
+    script_file, _, name, steps = KILLABLE[script]
     flags = [*steps, *BATCH, "--checkpoint-every", "0.05"]
     folder = tmp_path / "CartPole-v1" / name
-    proc = start(script, tmp_path, *flags)
+    proc = start(script_file, tmp_path, *flags)
     wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 100)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     for seed in (3, 4):  # what a killed process leaves: a run that says running, and a checkpoint
         assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
         assert (folder / f"seed_{seed}.ckpt").exists()
-    resumed = run_script(script, "--results-dir", str(tmp_path), "--quiet", *flags)
+    resumed = run_script(script_file, "--results-dir", str(tmp_path), "--quiet", *flags)
     assert resumed.returncode == 0, resumed.stderr
     assert resumed.stderr.count("left by a process that was killed") == 2, resumed.stderr
     for seed in (3, 4):
@@ -118,7 +120,7 @@ def worker_pids(proc: subprocess.Popen) -> list[int]:
 
 
 def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path, uninterrupted):
-    flags = [*KILLABLE["a2c.py"][2], *BATCH[:-1], "2", "--checkpoint-every", "0.05"]  # two workers
+    flags = [*KILLABLE["a2c"][3], *BATCH[:-1], "2", "--checkpoint-every", "0.05"]  # two workers
     folder = tmp_path / "CartPole-v1" / "a2c"
     proc = start("a2c.py", tmp_path, *flags)
     wait_for_rows([folder / "seed_3.csv", folder / "seed_4.csv"], 20)
@@ -133,7 +135,7 @@ def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_pa
     assert statuses == ["completed", "interrupted"]
     again = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)
     assert again.returncode == 0 and "resuming" in again.stderr, again.stderr
-    assert rows_of(folder) == uninterrupted("a2c.py")
+    assert rows_of(folder) == uninterrupted("a2c")
 
 
 def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path, capsys):

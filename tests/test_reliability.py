@@ -150,7 +150,7 @@ def crashing_train(runs: engine.Runs) -> None:
     for episodes in runs.episodes(policy):
         if runs.episode[0] == 3:
             raise RuntimeError("boom")
-        runs.log(episodes.members, loss=torch.zeros(len(episodes.members)))
+        runs.log(episodes.rows, loss=torch.zeros(len(episodes.rows)))
 
 
 def test_a_crash_leaves_every_run_of_the_batch_failed_with_the_error_and_the_csv(tmp_path):
@@ -226,7 +226,7 @@ def a_train(**fault):
             if fault.get("unlogged") == runs.episode[0]:
                 continue
             name = "other" if fault.get("renamed") == runs.episode[0] else "loss"
-            runs.log(episodes.members, **{name: [0.0] * len(episodes.members)})
+            runs.log(episodes.rows, **{name: [0.0] * len(episodes.rows)})
 
     return train
 

@@ -1,0 +1,165 @@
+"""The inputs M and epsilon of the report's Algorithms 1-2: ``--episodes-per-update M`` (M episodes
+with one policy, then one update on the sum of their losses) and ``--stop-grad-norm EPS`` (a run
+ends once its policy gradient stays small)."""
+
+import json
+
+import numpy as np
+import torch
+from helpers import make_runs, read_json, read_rows, run_in_process, without_wall_time
+from test_collection import constant_policy
+from torch import nn
+
+import cli
+import engine
+import reinforce
+import sweep
+
+
+def recorded_training(tmp_path, *flags: str) -> tuple[engine.Runs, list[dict]]:
+    """Train REINFORCE with these flags in this process, keeping each update's episodes and run 0's
+    network (as ``nn.Sequential`` state dicts) before and after it."""
+    parser = reinforce.parser()
+    args = parser.parse_args([*flags, "--results-dir", str(tmp_path), "--eval-every", "0",
+                              "--final-eval-episodes", "0", "--checkpoint-every", "0"])
+    runs = engine.Runs(parser.jobs(reinforce.train, args), lambda: False, lambda steps, returns: None)
+    updates, batched = [], runs.episodes
+
+    def recording(policy):
+        for episodes in batched(policy):
+            updates.append({"episodes": episodes, "before": policy.linear_state(0)})
+            yield episodes
+            updates[-1]["after"] = policy.linear_state(0)
+
+    runs.episodes = recording
+    runs.start()
+    reinforce.train(runs)
+    runs.close()
+    return runs, updates
+
+
+def by_hand(state: dict, episodes, rows: list[int]) -> dict:
+    """One Adam step of a plain ``nn.Sequential`` from ``state`` on the sum of the REINFORCE losses
+    of the episodes in ``rows``, each computed step by step."""
+    net = nn.Sequential(nn.Linear(4, 16), nn.ReLU(), nn.Linear(16, 2))
+    net.load_state_dict(state)
+    optimizer = torch.optim.Adam(net.parameters(), lr=5e-4)
+    loss = torch.zeros(())
+    for g in rows:
+        rewards = episodes.rewards[g].tolist()
+        T = len(rewards)
+        for t in range(T):
+            G_t = sum(0.99 ** (k - t) * rewards[k] for k in range(t, T))
+            log_p = torch.log_softmax(net(episodes.observations[g, t]), -1)[episodes.actions[g, t]]
+            loss = loss - G_t * log_p
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return net.state_dict()
+
+
+def close(a: dict, b: dict) -> bool:
+    return all(torch.allclose(a[k], b[k], rtol=0, atol=1e-6) for k in a)
+
+
+def test_m_2_is_one_update_on_the_sum_of_two_episodes_losses(tmp_path):
+    runs, updates = recorded_training(tmp_path, "--runs", "2", "--episodes-per-update", "2",
+                                      "--hidden-size", "16", "--total-steps", "300")
+    first = updates[0]["episodes"]
+    assert first.rows == [0, 0, 1, 1] and first.members == [0, 1]  # two episodes of each run
+    assert close(by_hand(updates[0]["before"], first, [0, 1]), updates[0]["after"])
+    # the negative control: an update on one of the two episodes is another update
+    assert not close(by_hand(updates[0]["before"], first, [0]), updates[0]["after"])
+    # one Adam step per two episodes, and a row for every episode, numbered in order
+    rows = read_rows(tmp_path / "CartPole-v1" / "reinforce" / "seed_42.csv")
+    assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1))
+    run0_updates = [u for u in updates if 0 in u["episodes"].members]
+    assert runs._tracked["optimizer"].steps[0] == len(rows) / 2 == len(run0_updates)
+    lengths = [int(first.lengths[g]) for g in (0, 1)]
+    assert [int(r["length"]) for r in rows[:2]] == lengths
+    assert int(rows[1]["env_steps"]) == sum(lengths)
+
+
+def test_m_1_is_an_update_after_every_episode(tmp_path):
+    _, updates = recorded_training(tmp_path, "--runs", "1", "--hidden-size", "16", "--total-steps", "100")
+    assert all(u["episodes"].rows == [0] for u in updates)
+    assert close(by_hand(updates[0]["before"], updates[0]["episodes"], [0]), updates[0]["after"])
+
+
+def test_runs_with_other_m_in_one_batch_give_the_rows_each_gives_alone(tmp_path):
+    flags = ["--total-steps", "1500", "--runs", "1", "--hidden-size", "16", "--workers", "1", "--quiet"]
+    assert sweep.main(["reinforce", "--grid", "episodes_per_update=1,3", "--name", "m",
+                       "--results-dir", str(tmp_path / "sweep"), *flags]) == 0
+    for m in (1, 3):
+        alone = tmp_path / f"alone{m}"
+        assert run_in_process(reinforce, *flags, "--episodes-per-update", str(m),
+                              "--results-dir", str(alone)) == 0
+        together = tmp_path / "sweep" / "sweeps" / "m" / "CartPole-v1" / f"episodes_per_update={m}"
+        together = together / "seed_42.csv"
+        mine = without_wall_time(read_rows(alone / "CartPole-v1" / "reinforce" / "seed_42.csv"))
+        assert without_wall_time(read_rows(together)) == mine and len(mine) > 10
+
+
+def set_gradient_norms(policy, norms: list[float]) -> None:
+    """Each run's gradient: zero but for one entry, of the given size."""
+    for p in policy.parameters():
+        p.grad = torch.zeros_like(p)
+    first = next(iter(policy.parameters()))
+    for r, norm in enumerate(norms):
+        first.grad.view(len(norms), -1)[r, 0] = norm
+
+
+def test_a_run_stops_after_100_consecutive_updates_whose_gradient_norm_is_below_eps(tmp_path):
+    runs = make_runs(reinforce, tmp_path, "--runs", "2", "--total-steps", "1000000",
+                     "--stop-grad-norm", "0.5")
+    policy = constant_policy([[0.0, 0.0], [0.0, 0.0]])
+    runs.track(policy=policy)
+    # run 0: 99 small norms, one at EPS (not below it: the count starts again), then 100 small ones;
+    # run 1: alternately small and large, so never 100 in a row
+    run0 = [0.1] * 99 + [0.5] + [0.49] * 100
+    for i, episodes in enumerate(runs.episodes(policy)):
+        norms = [run0[i] if i < len(run0) else 0.0, 0.1 if i % 2 else 3.0]
+        set_gradient_norms(policy, [norms[r] for r in episodes.members])
+        runs.log(episodes.rows, loss=[0.0] * len(episodes.rows))
+        if i == 250:
+            runs._should_stop = lambda: True
+    runs.close()
+    first, second = (read_json(tmp_path / "CartPole-v1" / "reinforce" / f"seed_{s}.json") for s in (42, 43))
+    assert first["status"] == "completed" and first["episodes"] == 200
+    assert "below 0.5 for 100 consecutive updates" in first["stop_reason"]
+    assert second["status"] == "interrupted" and "stop_reason" not in second
+
+
+def test_the_gradient_count_resumes_from_the_checkpoint(tmp_path):
+    """Stopped after 60 small updates, the resumed run needs 40 more, not 100."""
+    flags = ("--runs", "1", "--total-steps", "1000000", "--stop-grad-norm", "0.5")
+    for session, updates in ((0, 60), (1, 40)):
+        runs = make_runs(reinforce, tmp_path, *flags)
+        policy = constant_policy([[0.0, 0.0]])
+        runs.track(policy=policy)
+        for i, episodes in enumerate(runs.episodes(policy)):
+            set_gradient_norms(policy, [0.1])
+            runs.log(episodes.rows, loss=[0.0])
+            if session == 0 and i + 1 == updates:
+                runs._should_stop = lambda: True
+        runs.close()
+    info = read_json(tmp_path / "CartPole-v1" / "reinforce" / "seed_42.json")
+    assert info["status"] == "completed" and info["episodes"] == 100 and info["resumed_at_episode"] == [60]
+
+
+def test_the_policy_gradient_flags_are_the_policy_gradient_scripts_own(capsys):
+    assert "--episodes-per-update" in reinforce.parser().format_help()
+    import dqn
+
+    assert run_in_process(dqn, "--episodes-per-update", "2") == cli.EXIT_USAGE
+    assert "unrecognized arguments: --episodes-per-update" in capsys.readouterr().err
+    assert run_in_process(reinforce, "--episodes-per-update", "0") == cli.EXIT_USAGE
+    assert run_in_process(reinforce, "--stop-grad-norm", "-1") == cli.EXIT_USAGE
+
+
+def test_the_recorded_configuration_holds_both_inputs(tmp_path):
+    assert run_in_process(reinforce, "--runs", "1", "--total-steps", "200", "--episodes-per-update", "4",
+                          "--hidden-size", "16", "--quiet", "--results-dir", str(tmp_path)) == 0
+    config = json.loads((tmp_path / "CartPole-v1" / "reinforce" / "seed_42.json").read_text())["config"]
+    assert config["episodes_per_update"] == 4 and config["stop_grad_norm"] == 0.0
+    assert np.isfinite(config["stop_grad_norm"])
