@@ -7,7 +7,11 @@ to <results-dir>/<env-id>/figures/ by default:
   figure2b_dqn_vs_a2c.{png,pdf}   the best DQN variant (by final return) against A2C and A2C + entropy
   figure3_reinforce.{png,pdf} ... every run of one algorithm (thin) and their mean (thick);
                                   runs_<variant> for the DQN variants
-  summary.md, summary.csv         final return, steps to reach 475, area under the curve
+  summary.md, summary.csv         final return (mean and IQM), steps to reach 475, area under the curve
+  performance_profiles.{png,pdf}  the fraction of runs whose final return exceeds tau, per method
+  claims.md, claims.csv           the report's pairwise claims tested with the probability of
+                                  improvement, at its 5 seeds and at all of them
+  probability_of_improvement.{png,pdf}  the same, drawn
 
 With --sweep DIR [DIR ...] (folders written by sweep.py, over the same flags) it writes instead, to
 <results-dir>/sweeps/figures/ by default:
@@ -37,6 +41,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+import reliable_statistics
+
 ALGORITHMS = {  # folder: (label, colour of the report, the report's stated final level)
     "reinforce": ("REINFORCE", "tab:blue", "200-250"),
     "actor_critic": ("AC", "tab:red", "250-300"),
@@ -53,6 +59,13 @@ FIRST_COLUMNS = ["episode", "env_steps", "return", "length"]
 FINAL_EPISODES = 100  # the final return is the mean of each run's last 100 episodes
 FINAL_EVALUATION = 100  # episodes of the final evaluation (the scripts' --final-eval-episodes)
 SOLVED = 475.0  # CartPole-v1's threshold: a 100-episode mean of at least 475
+REPORT_SEEDS = 5  # the report's protocol: the claims are tested on the first 5 seeds, and on all
+CLAIMS = [  # (X, Y, the report's claim, whether it orders them): tested with P(X > Y) of final returns
+    ("a2c_entropy", "a2c", "A2C with entropy > A2C", True),
+    ("a2c", "actor_critic", "A2C > AC", True),
+    ("actor_critic", "reinforce", "AC > REINFORCE", True),
+    ("best_dqn", "a2c", "the best DQN variant ~ A2C (\"similar results\")", False),
+]
 
 
 class ResultsError(Exception):
@@ -229,6 +242,7 @@ class Summary:
     never_solved: int
     auc: tuple[float, float, float]
     final_evaluation: tuple[float, float, float] = (float("nan"),) * 3  # over the runs that had one
+    final_iqm: tuple[float, float, float] = (float("nan"),) * 3  # interquartile mean, CI
 
 
 def final_returns(alg: AlgorithmRuns) -> np.ndarray:
@@ -236,7 +250,8 @@ def final_returns(alg: AlgorithmRuns) -> np.ndarray:
     return np.array([r.returns[-FINAL_EPISODES:].mean() for r in alg.runs])
 
 
-def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int) -> Summary:
+def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int,
+              reps: int = reliable_statistics.REPS) -> Summary:
     nan3 = (float("nan"),) * 3
     if not alg.runs:
         return Summary(alg.name, 0, len(alg.incomplete), nan3, float("nan"), 0, nan3)
@@ -244,10 +259,11 @@ def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int) -> Summary:
     auc = np.array([on_grid(r, grid, window).mean() for r in alg.runs])
     solve = np.array([steps_to_threshold(r) for r in alg.runs])
     evaluated = np.array([r.final_evaluation for r in alg.runs if r.final_evaluation is not None])
-    return Summary(alg.name, len(alg.runs), len(alg.incomplete),
-                   tuple(float(x) for x in mean_and_ci(final)), float(np.median(solve)),
+    aggregates = reliable_statistics.aggregates({alg.name: final}, reps=reps)[alg.name]
+    return Summary(alg.name, len(alg.runs), len(alg.incomplete), aggregates.mean, float(np.median(solve)),
                    int(np.isinf(solve).sum()), tuple(float(x) for x in mean_and_ci(auc)),
-                   tuple(float(x) for x in mean_and_ci(evaluated)) if len(evaluated) else nan3)
+                   tuple(float(x) for x in mean_and_ci(evaluated)) if len(evaluated) else nan3,
+                   aggregates.iqm)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -375,35 +391,153 @@ def write_summary(summaries: list[Summary], out_dir: Path, window: int, stem: st
     one row per sweep setting (``row_name="setting"``), without it."""
     report = row_name == "algorithm"
     md = out_dir / f"{stem}.md"
-    columns = [row_name, "runs (incomplete)", "final return, mean [95% CI]",
+    columns = [row_name, "runs (incomplete)", "final return, mean [95% CI]", "final return, IQM [95% CI]",
                f"final evaluation return ({FINAL_EVALUATION} greedy episodes), mean [95% CI]",
                f"steps to 100-episode mean {SOLVED:.0f}, median (runs never)",
                "AUC: mean smoothed return over steps [95% CI]", *(["the report's level"] if report else [])]
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     for s in summaries:
-        cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final), fmt_ci(s.final_evaluation),
+        cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final), fmt_ci(s.final_iqm),
+                 fmt_ci(s.final_evaluation),
                  f"{fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs})", fmt_ci(s.auc),
                  *([ALGORITHMS.get(s.name, ("", "", "-"))[2]] if report else [])]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} training episodes, then over "
-                 f"runs. Final evaluation return: each run's final policy acting greedily (DQN: "
-                 f"epsilon = 0) for {FINAL_EVALUATION} episodes of their own, then over runs. AUC and "
-                 f"curves use a {window}-episode moving average.")
+    lines.append(f"Final return: mean of each run's last {FINAL_EPISODES} training episodes, then the "
+                 f"mean or the interquartile mean (IQM: the mean of the middle half) over runs, with "
+                 f"rliable's stratified bootstrap CIs. Final evaluation return: each run's final policy "
+                 f"acting greedily (DQN: epsilon = 0) for {FINAL_EVALUATION} episodes of their own, then "
+                 f"over runs. AUC and curves use a {window}-episode moving average.")
     md.write_text("\n".join(lines) + "\n")
     path = out_dir / f"{stem}.csv"
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow([row_name, "runs", "incomplete", "final_return_mean", "final_return_ci_low",
-                         "final_return_ci_high", "final_eval_mean", "final_eval_ci_low", "final_eval_ci_high",
+                         "final_return_ci_high", "final_return_iqm", "final_return_iqm_ci_low",
+                         "final_return_iqm_ci_high", "final_eval_mean", "final_eval_ci_low",
+                         "final_eval_ci_high",
                          "steps_to_475_median", "runs_never_475", "auc_mean",
                          "auc_ci_low", "auc_ci_high", *(["report_level"] if report else [])])
         for s in summaries:
             writer.writerow([s.name, s.runs, s.incomplete, *(f"{x:.3f}" for x in s.final),
+                             *(f"{x:.3f}" for x in s.final_iqm),
                              *(f"{x:.3f}" for x in s.final_evaluation),
                              s.median_steps_to_solve, s.never_solved, *(f"{x:.3f}" for x in s.auc),
                              *([ALGORITHMS.get(s.name, ("", "", ""))[2]] if report else [])])
     return [md, path]
+
+
+# --------------------------------------------------------------------------------------------------
+# The report's claims, and performance profiles
+# --------------------------------------------------------------------------------------------------
+def seed_of(run: RunData) -> int:
+    return int(run.path.name.split(".")[0].removeprefix("seed_"))
+
+
+def first_seeds(alg: AlgorithmRuns, n: int) -> AlgorithmRuns:
+    """The completed runs of the ``n`` lowest seeds (the report's protocol: seeds 42-46)."""
+    return AlgorithmRuns(alg.name, sorted(alg.runs, key=seed_of)[:n], alg.incomplete)
+
+
+@dataclass
+class Claim:
+    text: str  # the report's claim
+    x: str  # folders of X and Y in P(X > Y)
+    y: str
+    runs: tuple[int, int]  # how many runs of each
+    estimate: tuple[float, float, float]  # P(X > Y), CI low, CI high
+    reading: str  # reliable_statistics.verdict, or which is better where they should be alike
+
+
+def tested_claims(algorithms: list[AlgorithmRuns], seeds: int | None = None,
+                  reps: int = reliable_statistics.REPS) -> list[Claim]:
+    """The report's pairwise claims (``CLAIMS``), each tested with P(X > Y) of the final returns, on
+    the first ``seeds`` seeds of each method (None: all); the best DQN variant is the one with the
+    highest mean final return on those runs."""
+    finals = {a.name: final_returns(first_seeds(a, seeds) if seeds else a) for a in algorithms if a.runs}
+    dqn = [name for name in DQN_VARIANTS if name in finals]
+    best = max(dqn, key=lambda name: finals[name].mean()) if dqn else None
+    claims = []
+    for x, y, text, ordered in CLAIMS:
+        x = best if x == "best_dqn" else x
+        if x not in finals or y not in finals:
+            continue
+        estimate = reliable_statistics.probability_of_improvement(finals[x], finals[y], reps=reps)
+        reading = reliable_statistics.verdict(ordered, estimate)
+        if not ordered and reading == "contradicted":
+            reading = f"contradicted: {label(x if estimate[1] > 0.5 else y)} is better"
+        claims.append(Claim(text, x, y, (len(finals[x]), len(finals[y])), estimate, reading))
+    return claims
+
+
+def write_claims(tested: list[list[Claim]], out_dir: Path) -> list[Path]:
+    """``claims.md`` and ``claims.csv``: each claim at each number of seeds (one list per number)."""
+    md, path = out_dir / "claims.md", out_dir / "claims.csv"
+    lines = ["| the report's claim | runs each | X vs Y | P(X > Y) [95% CI] | reading |", "|" + " --- |" * 5]
+    order = [text for _, _, text, _ in CLAIMS]
+    rows = sorted((c for claims in tested for c in claims), key=lambda c: order.index(c.text))
+    for c in rows:
+        runs = str(c.runs[0]) if c.runs[0] == c.runs[1] else f"{c.runs[0]} and {c.runs[1]}"
+        lines.append(f"| {c.text} | {runs} | {label(c.x)} vs {label(c.y)} | {fmt_ci(c.estimate, 2)} | "
+                     f"{c.reading} |")
+    lines += ["", "P(X > Y): the probability that a run of X ends with a higher final return than a run of "
+              "Y (ties count a half), with rliable's stratified bootstrap 95% CI. An ordering is "
+              "supported when the whole interval lies above 0.5, contradicted when it lies below, and "
+              "not shown otherwise; two methods claimed alike are consistent with it when the "
+              "interval holds 0.5."]
+    md.write_text("\n".join(lines) + "\n")
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["claim", "x", "y", "runs_x", "runs_y", "p_x_better", "ci_low", "ci_high", "reading"])
+        for c in rows:
+            writer.writerow([c.text, c.x, c.y, *c.runs, *(f"{v:.4f}" for v in c.estimate), c.reading])
+    return [md, path]
+
+
+def plot_evidence(algorithms: list[AlgorithmRuns], tested: list[list[Claim]], out_dir: Path,
+                  formats: list[str], env_id: str, reps: int = reliable_statistics.REPS) -> list[Path]:
+    """Performance profiles of the final returns (policy-gradient methods and DQN variants side by
+    side), and the probability of improvement of each claim at each number of seeds."""
+    plt = pyplot()
+    written: list[Path] = []
+    save = saver(out_dir, formats, written)
+    finals = {a.name: final_returns(a) for a in algorithms if a.runs}
+    everything = np.concatenate(list(finals.values()))
+    taus = np.linspace(min(0.0, everything.min()), everything.max(), 101)
+    profiles = reliable_statistics.performance_profiles(finals, taus, reps=reps)
+    groups = [[n for n in finals if n not in DQN_VARIANTS], [n for n in finals if n in DQN_VARIANTS]]
+    groups = [g for g in groups if g]
+    fig, axes = plt.subplots(1, len(groups), figsize=(6 * len(groups), 4.5), sharey=True, squeeze=False)
+    for ax, names in zip(axes[0], groups, strict=True):
+        for name in names:
+            profile, low, high = profiles[name]
+            ax.plot(taus, profile, color=colour(name), label=f"{label(name)} ({len(finals[name])} runs)")
+            ax.fill_between(taus, low, high, color=colour(name), alpha=0.15, linewidth=0)
+        ax.set_xlabel(f"tau: final return (mean of the last {FINAL_EPISODES} episodes)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower left", fontsize=8)
+    axes[0][0].set_ylabel("fraction of runs with final return > tau")
+    fig.suptitle(f"{env_id}: performance profiles, with rliable's stratified bootstrap 95% bands",
+                 fontsize=10)
+    save(fig, "performance_profiles")
+
+    rows = [c for claims in tested for c in claims]
+    if rows:
+        fig, ax = plt.subplots(figsize=(8, 0.45 * len(rows) + 1.5))
+        for i, c in enumerate(rows):
+            point, low, high = c.estimate
+            ax.errorbar(point, i, xerr=[[point - low], [high - point]], marker="o", capsize=4,
+                        color=colour(c.x))
+        ax.set_yticks(range(len(rows)), [f"{label(c.x)} > {label(c.y)}, {c.runs[0]} runs" for c in rows],
+                      fontsize=8)
+        ax.invert_yaxis()
+        ax.axvline(0.5, color="black", linewidth=0.8, linestyle="--")
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("P(X > Y) of the final return, with 95% CI")
+        ax.set_title(f"{env_id}: the report's pairwise claims", fontsize=10)
+        ax.grid(alpha=0.3)
+        save(fig, "probability_of_improvement")
+    return written
 
 
 # --------------------------------------------------------------------------------------------------
@@ -514,7 +648,7 @@ def sweep_main(args: argparse.Namespace) -> int:
     grid = np.linspace(0, int(min(r.env_steps[-1] for r in runs)), args.grid_points)
     out_dir = args.out_dir or args.sweep[0].parent / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
-    summaries = [[summarize(a, grid, args.window) for a in s.settings] for s in sweeps]
+    summaries = [[summarize(a, grid, args.window, args.bootstrap_reps) for a in s.settings] for s in sweeps]
     written = plot_sweeps(sweeps, summaries, grid, args.window, out_dir, args.formats)
     for sweep, rows in zip(sweeps, summaries, strict=True):
         written += write_summary(rows, out_dir, args.window, stem=f"summary_{sweep.name}", row_name="setting")
@@ -580,6 +714,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out-dir", type=Path, default=None,
                         help="where to write (default: <results-dir>/<env-id>/figures, or beside "
                              "the first sweep)")
+    parser.add_argument("--bootstrap-reps", type=positive_int, default=reliable_statistics.REPS, metavar="N",
+                        help="bootstrap resamples of each interval of rliable's statistics")
     parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
                         help="figure file formats")
     parser.add_argument("--readme", type=Path, default=None,
@@ -613,10 +749,19 @@ def main(argv: list[str] | None = None) -> int:
     grid = np.linspace(0, total, args.grid_points)
     out_dir = args.out_dir or args.results_dir / args.env_id / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
-    summaries = [summarize(a, grid, args.window) for a in algorithms]
+    summaries = [summarize(a, grid, args.window, args.bootstrap_reps) for a in algorithms]
     written = plot(algorithms, summaries, grid, args.window, out_dir, args.formats, args.env_id)
     written += write_summary(summaries, out_dir, args.window)
+    most = max(len(a.runs) for a in complete)
+    tested = [tested_claims(algorithms, n, args.bootstrap_reps)
+              for n in sorted({min(REPORT_SEEDS, most), most})]
+    if any(tested):
+        written += write_claims(tested, out_dir)
+    written += plot_evidence(algorithms, tested, out_dir, args.formats, args.env_id, args.bootstrap_reps)
     if args.readme is not None and not update_readme(args.readme, "summary", out_dir / "summary.md"):
+        return 1
+    if (args.readme is not None and any(tested)
+            and not update_readme(args.readme, "claims", out_dir / "claims.md")):
         return 1
     for a in algorithms:
         for reason in a.incomplete:

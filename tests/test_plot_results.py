@@ -9,6 +9,8 @@ from helpers import run_script, write_run
 
 import plot_results as pr
 
+FEW = ["--bootstrap-reps", "200"]  # resamples enough for the intervals these tests check
+
 
 def test_smooth_is_a_trailing_mean():
     np.testing.assert_allclose(pr.smooth(np.array([1.0, 2.0, 3.0, 4.0]), 2), [1.0, 1.5, 2.5, 3.5])
@@ -56,7 +58,7 @@ def test_summary_and_figures_from_known_runs(tmp_path):
     write_run(tmp_path, "a2c", 1, [300.0] * 20, 6000, gz=True)  # gzipped CSVs are read too
     write_run(tmp_path, "reinforce", 0, [50.0] * 130, 6000)
     out = tmp_path / "figs"
-    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--window", "5"]) == 0
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--out-dir", str(out), "--window", "5"]) == 0
     summary = read_summary(out)
     assert set(summary) == {"reinforce", "a2c"}
     assert float(summary["a2c"]["final_return_mean"]) == pytest.approx(200.0)
@@ -73,7 +75,7 @@ def test_incomplete_runs_are_left_out_and_counted(tmp_path):
     write_run(tmp_path, "a2c", 1, [500.0] * 5, 6000, status="interrupted")
     write_run(tmp_path, "a2c", 2, [500.0] * 5, 6000, status="completed")  # stops short of 6000
     out = tmp_path / "figs"
-    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out)]) == 0
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--out-dir", str(out)]) == 0
     row = read_summary(out)["a2c"]
     assert row["runs"] == "1" and row["incomplete"] == "2"
     assert float(row["final_return_mean"]) == pytest.approx(100.0)  # the 500s are not in it
@@ -91,14 +93,14 @@ def test_malformed_csv_stops_with_file_and_problem(tmp_path, capsys, damage, pro
     path = folder / "seed_0.csv"
     path.write_text(damage(path.read_text()))
     out = tmp_path / "figs"
-    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out)]) == 1
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--out-dir", str(out)]) == 1
     err = capsys.readouterr().err
     assert str(path) in err and problem in err
     assert not out.exists()  # no figure from a damaged run
 
 
 def test_missing_results_dir_is_an_error(tmp_path, capsys):
-    assert pr.main(["--results-dir", str(tmp_path / "nowhere")]) == 1
+    assert pr.main([*FEW, "--results-dir", str(tmp_path / "nowhere")]) == 1
     assert "nowhere" in capsys.readouterr().err
 
 
@@ -107,7 +109,7 @@ def test_end_to_end_two_algorithms_then_plot(tmp_path):
         result = run_script(script, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
                             "--quiet", "--gzip", "--workers", "1")
         assert result.returncode == 0, result.stderr
-    result = run_script("plot_results.py", "--results-dir", str(tmp_path))
+    result = run_script("plot_results.py", *FEW, "--results-dir", str(tmp_path))
     assert result.returncode == 0, result.stderr
     figures = tmp_path / "CartPole-v1" / "figures"
     summary = read_summary(figures)
@@ -120,7 +122,8 @@ def test_readme_block_is_replaced_by_the_generated_summary(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text("intro\n<!-- summary:start -->\nold table\n<!-- summary:end -->\nrest\n")
     out = tmp_path / "figs"
-    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--readme", str(readme)]) == 0
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--out-dir", str(out),
+                    "--readme", str(readme)]) == 0
     text = readme.read_text()
     assert "old table" not in text and (out / "summary.md").read_text().strip() in text
     assert text.startswith("intro\n") and text.endswith("rest\n")
@@ -131,7 +134,7 @@ def test_dqn_figures_and_the_best_variant(tmp_path):
     write_run(tmp_path, "dqn_replay_target", 0, [300.0] * 20, 6000)
     write_run(tmp_path, "a2c", 0, [200.0] * 30, 6000)
     out = tmp_path / "figs"
-    assert pr.main(["--results-dir", str(tmp_path), "--out-dir", str(out), "--formats", "png"]) == 0
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--out-dir", str(out), "--formats", "png"]) == 0
     for name in ("figure1_comparison", "figure2_dqn", "figure2b_dqn_vs_a2c", "runs_dqn_naive", "figure5_a2c"):
         assert (out / f"{name}.png").stat().st_size > 1000
     summary = read_summary(out)
@@ -165,7 +168,7 @@ def test_sweep_summary_and_ablation_figure_from_known_runs(tmp_path, capsys):
     readme.write_text("<!-- sweep-a2c-n_step:start -->\nold\n<!-- sweep-a2c-n_step:end -->\n"
                       "<!-- sweep-actor_critic-n_step:start -->\n<!-- sweep-actor_critic-n_step:end -->\n")
     out = tmp_path / "figs"
-    assert pr.main(["--sweep", str(ac), str(a2c), "--out-dir", str(out), "--window", "5",
+    assert pr.main([*FEW, "--sweep", str(ac), str(a2c), "--out-dir", str(out), "--window", "5",
                     "--formats", "png", "--readme", str(readme)]) == 0
     assert (out / "ablation_n_step.png").stat().st_size > 1000
     assert (out / "curves_actor_critic-n_step.png").exists() and (out / "curves_a2c-n_step.png").exists()
@@ -183,9 +186,9 @@ def test_sweep_summary_and_ablation_figure_from_known_runs(tmp_path, capsys):
 def test_sweeps_over_different_flags_are_refused(tmp_path, capsys):
     one = write_sweep(tmp_path, "a", "a2c", "n_step", ["1"], {"1": [[100.0] * 60]})
     other = write_sweep(tmp_path, "b", "a2c", "lr", ["0.1"], {"0.1": [[100.0] * 60]})
-    assert pr.main(["--sweep", str(one), str(other), "--out-dir", str(tmp_path / "figs")]) == 1
+    assert pr.main([*FEW, "--sweep", str(one), str(other), "--out-dir", str(tmp_path / "figs")]) == 1
     assert "same flags" in capsys.readouterr().err
-    assert pr.main(["--sweep", str(tmp_path / "nowhere")]) == 1
+    assert pr.main([*FEW, "--sweep", str(tmp_path / "nowhere")]) == 1
     assert "sweep.json" in capsys.readouterr().err
 
 
@@ -193,10 +196,10 @@ def test_runs_of_different_total_steps_are_refused_naming_them(tmp_path, capsys)
     write_run(tmp_path, "a2c", 0, [100.0] * 60, 6000)
     write_run(tmp_path, "a2c", 1, [100.0] * 60, 6000)
     write_run(tmp_path, "reinforce", 0, [100.0] * 30, 3000)
-    assert pr.main(["--results-dir", str(tmp_path), "--algorithms", "a2c", "reinforce"]) == 1
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--algorithms", "a2c", "reinforce"]) == 1
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines
     assert "--total-steps 6000: a2c seed 0 1" in lines[0]
     assert "--total-steps 3000: reinforce seed 0" in lines[0]
     assert not (tmp_path / "CartPole-v1" / "figures").exists()
-    assert pr.main(["--results-dir", str(tmp_path), "--algorithms", "a2c"]) == 0  # one at a time is fine
+    assert pr.main([*FEW, "--results-dir", str(tmp_path), "--algorithms", "a2c"]) == 0  # one at a time

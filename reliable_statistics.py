@@ -1,0 +1,101 @@
+"""The statistics of Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS
+2021), from their library rliable, for one task (CartPole-v1) and a score per run:
+
+- the interquartile mean (IQM: the mean of the middle 50% of the runs) and the mean, with
+  stratified bootstrap 95% confidence intervals;
+- performance profiles: the fraction of runs whose score exceeds tau, for each tau, with bands;
+- the probability of improvement P(X > Y): the chance that a run of X scores higher than a run of
+  Y (ties count a half; the Mann-Whitney U statistic over all pairs), with its CI.
+
+Every bootstrap is seeded, so the same runs give the same intervals. rliable, arch and pandas load
+when first needed (plot_results is light to import otherwise).
+"""
+
+from __future__ import annotations
+
+import numerics  # noqa: F401  (first: the same NumPy code paths as the runs)
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+REPS = 2_000  # bootstrap replications of each interval (rliable's default for profiles; 50,000
+# for its other intervals, which takes minutes here for a handful of entries)
+CONFIDENCE = 0.95
+
+
+def _library():
+    from rliable import library, metrics
+
+    return library, metrics
+
+
+def _estimates(scores: dict[str, np.ndarray], func, reps: int, seed: int) -> tuple[dict, dict]:
+    """rliable's stratified bootstrap of ``func`` over each entry's runs: point estimates and CIs
+    ``(2, ...)``. ``scores``: name -> ``(runs, tasks)`` (a tuple of two for a pairwise func).
+
+    rliable draws its resamples from NumPy's global generator, as well as from the ``random_state``
+    it passes on to arch: both are seeded here, and the global one is put back afterwards."""
+    library, _ = _library()
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            return library.get_interval_estimates(scores, func, reps=reps,
+                                                  confidence_interval_size=CONFIDENCE,
+                                                  random_state=np.random.RandomState(seed))
+    finally:
+        np.random.set_state(saved)
+
+
+def as_matrix(scores: np.ndarray) -> np.ndarray:
+    """One score per run ``(runs,)`` as rliable's ``(runs, tasks)`` with one task."""
+    return np.asarray(scores, dtype=float).reshape(-1, 1)
+
+
+@dataclass
+class Aggregates:
+    iqm: tuple[float, float, float]  # point, CI low, CI high
+    mean: tuple[float, float, float]
+
+
+def aggregates(scores: dict[str, np.ndarray], seed: int = 0, reps: int = REPS) -> dict[str, Aggregates]:
+    """The IQM and the mean of each entry's scores ``(runs,)``, with stratified bootstrap 95% CIs."""
+    _, metrics = _library()
+    both = lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])  # noqa: E731
+    points, intervals = _estimates({k: as_matrix(v) for k, v in scores.items()}, both, reps, seed)
+    return {k: Aggregates(*((float(points[k][i]), float(intervals[k][0, i]), float(intervals[k][1, i]))
+                            for i in range(2)))
+            for k in scores}
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = 0,
+                               reps: int = REPS) -> tuple[float, float, float]:
+    """P(X > Y) for the scores ``x (runs_x,)`` and ``y (runs_y,)``, with its 95% CI: point, low, high."""
+    _, metrics = _library()
+    points, intervals = _estimates({"x,y": (as_matrix(x), as_matrix(y))},
+                                   metrics.probability_of_improvement, reps, seed)
+    return float(points["x,y"]), float(intervals["x,y"][0].item()), float(intervals["x,y"][1].item())
+
+
+def performance_profiles(scores: dict[str, np.ndarray], taus: np.ndarray, seed: int = 0, reps: int = REPS
+                         ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The fraction of each entry's runs whose score exceeds each tau ``(T,)``, with 95% bands:
+    name -> (profile, low, high), each ``(T,)``. (rliable's ``create_performance_profile``, whose
+    bootstrap cannot be seeded, through its seeded interval estimates.)"""
+    library, _ = _library()
+    profile = lambda x: library.score_distributions(x, taus)  # noqa: E731
+    points, intervals = _estimates({k: as_matrix(v) for k, v in scores.items()}, profile, reps, seed)
+    return {k: (points[k], intervals[k][0], intervals[k][1]) for k in scores}
+
+
+def verdict(ordered: bool, estimate: tuple[float, float, float]) -> str:
+    """What P(X > Y) and its CI say of a claim: for ``ordered`` claims X > Y, supported when the
+    whole interval lies above 0.5, contradicted when it lies below, else not shown; for a claim
+    that X and Y are alike, consistent when the interval holds 0.5."""
+    _, low, high = estimate
+    if ordered:
+        return "supported" if low > 0.5 else "contradicted" if high < 0.5 else "not shown"
+    return "consistent" if low <= 0.5 <= high else "contradicted"
