@@ -1,15 +1,16 @@
 """A2C with an entropy bonus (the report's section 2.7).
 
 A2C (Algorithm 2) whose actor loss also subtracts beta * sum_t H(pi(.|s_t)), H the entropy of the
-categorical policy: the bonus raises the objective, so minimising the loss keeps the policy from
-collapsing early. (The report writes + beta * H and a Gaussian entropy; see the README.)
+policy: the bonus raises the objective, so minimising the loss keeps the policy from collapsing
+early. H is the categorical policy's entropy for Discrete actions, and for Box actions the Gaussian's,
+sum_i 1/2 log(2 pi e sigma_i^2), the report's formula. (The report writes + beta * H, and its Gaussian
+formula for CartPole's discrete policy; see the README.)
 The seeds of one command train together, each exactly its own run (see engine.py).
 """
 
 import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import torch
-from torch.distributions import Categorical
 
 import cli
 import common
@@ -18,7 +19,7 @@ import engine
 ENTROPY_COEF = 0.01  # default beta; why this value: see the README
 
 
-def losses(policy: common.StackedMLP, value: common.StackedMLP,
+def losses(policy: common.Policy, value: common.StackedMLP,
            episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Actor and critic losses of each episode ``(G,)``, and the policy's entropy per step
     ``(G, P)``."""
@@ -32,7 +33,7 @@ def losses(policy: common.StackedMLP, value: common.StackedMLP,
 
     # Actor: weight each log pi(a_t|s_t) by the advantage A_n = Q_n - V(s_t), and subtract the
     # entropy bonus beta * sum_t H(pi(.|s_t)): minimising the loss raises the entropy.
-    dist = Categorical(logits=policy(observations[:, :-1], episodes.runs))
+    dist = common.distribution(policy, observations[:, :-1], episodes.runs)
     advantages = q_n - values[:, :-1].detach()
     entropy = dist.entropy()
     beta = torch.tensor(args.entropy_coef, dtype=torch.float32)  # (G,)
@@ -46,7 +47,7 @@ def train(runs: engine.Runs) -> None:
     # run's seed. One Adam over both is one Adam for each (Adam's update of a parameter depends on
     # that parameter's gradient alone), with each run's own state and learning rate.
     init, hidden = runs.init_generators(), runs.shared("hidden_size")
-    policy = common.policy_network(runs.obs_dim, runs.n_actions, hidden, init)
+    policy = common.policy_network(runs.obs_dim, runs.action_space, hidden, init)
     value = common.value_network(runs.obs_dim, hidden, init)
     optimizer = common.Adam([*policy.parameters(), *value.parameters()], lr=runs.args.lr)
     runs.track(policy=policy, value=value, optimizer=optimizer)

@@ -9,14 +9,13 @@ The seeds of one command train together, each exactly its own run (see engine.py
 import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import torch
-from torch.distributions import Categorical
 
 import cli
 import common
 import engine
 
 
-def losses(policy: common.StackedMLP, value: common.StackedMLP,
+def losses(policy: common.Policy, value: common.StackedMLP,
            episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Actor and critic losses of each episode ``(G,)``, and the policy's entropy per step
     ``(G, P)``."""
@@ -29,7 +28,7 @@ def losses(policy: common.StackedMLP, value: common.StackedMLP,
     value_loss = (((q_n - values[:, :-1]) ** 2) * episodes.mask).sum(-1)
 
     # Actor: weight each log pi(a_t|s_t) by the n-step estimate Q_n.
-    dist = Categorical(logits=policy(observations[:, :-1], episodes.runs))
+    dist = common.distribution(policy, observations[:, :-1], episodes.runs)
     policy_loss = -(q_n * dist.log_prob(episodes.actions) * episodes.mask).sum(-1)
     return policy_loss, value_loss, dist.entropy()
 
@@ -39,7 +38,7 @@ def train(runs: engine.Runs) -> None:
     # run's seed. One Adam over both is one Adam for each (Adam's update of a parameter depends on
     # that parameter's gradient alone), with each run's own state and learning rate.
     init, hidden = runs.init_generators(), runs.shared("hidden_size")
-    policy = common.policy_network(runs.obs_dim, runs.n_actions, hidden, init)
+    policy = common.policy_network(runs.obs_dim, runs.action_space, hidden, init)
     value = common.value_network(runs.obs_dim, hidden, init)
     optimizer = common.Adam([*policy.parameters(), *value.parameters()], lr=runs.args.lr)
     runs.track(policy=policy, value=value, optimizer=optimizer)

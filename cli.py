@@ -33,6 +33,7 @@ class ArgumentParser(argparse.ArgumentParser):
     the flags that runs must share to train in one batch (the shapes of their networks)."""
 
     algorithm = ""
+    continuous_actions = False  # whether the script takes Box actions (the policy-gradient ones do)
     variant: Callable[[argparse.Namespace], str] | None = None
     batch_flags: tuple[str, ...] = ("env_id", "hidden_size")
 
@@ -102,7 +103,8 @@ def build_parser(
     ``policy_gradient``: the inputs M and epsilon of the report's Algorithms 1-2 too."""
     parser = ArgumentParser(prog=f"{algorithm}.py", description=description, formatter_class=HelpFormatter)
     parser.add_argument("--env-id", default="CartPole-v1",
-                        help="gymnasium environment (discrete actions, flat Box observations)")
+                        help="gymnasium environment: flat Box observations, and Discrete actions"
+                             + (" or Box ones (a Gaussian policy)" if policy_gradient else ""))
     parser.add_argument("--total-steps", type=positive_int, default=1_000_000,
                         help="environment steps per run; a run ends with the first episode that "
                              "finishes at or after this many steps")
@@ -137,7 +139,7 @@ def build_parser(
     parser.add_argument("--final-eval-episodes", type=nonnegative_int, default=100,
                         help="episodes of the evaluation when the run completes (into its JSON too); 0: none")
     add_run_flags(parser)
-    parser.algorithm = algorithm
+    parser.algorithm, parser.continuous_actions = algorithm, policy_gradient
     return parser
 
 
@@ -163,11 +165,35 @@ def check_env_id(parser: ArgumentParser, env_id: str) -> None:
         parser.error(f"argument --env-id: cannot create {env_id!r}: {exc}")
     obs_space, act_space = env.observation_space, env.action_space
     env.close()
-    if not isinstance(act_space, gym.spaces.Discrete):
-        parser.error(f"argument --env-id: {env_id} has actions {act_space}; only Discrete is supported")
+    problem = unsupported_spaces(obs_space, act_space, parser.continuous_actions)
+    if problem:
+        parser.error(f"argument --env-id: {env_id} has {problem}")
+
+
+def unsupported_spaces(obs_space, act_space, continuous_actions: bool) -> str | None:
+    """Why a script cannot run on these observation and action spaces (None: it can)."""
+    import gymnasium as gym
+
+    if isinstance(act_space, gym.spaces.Box):
+        if not continuous_actions:
+            return (f"continuous actions {act_space}; this script needs Discrete actions (the "
+                    "policy-gradient scripts take Box ones)")
+        if len(act_space.shape) != 1 or not (np_all_finite(act_space.low) and np_all_finite(act_space.high)):
+            return f"actions {act_space}; a Box of actions must be 1-D, with finite bounds"
+    elif not isinstance(act_space, gym.spaces.Discrete):
+        kinds = "Discrete or Box" if continuous_actions else "Discrete"
+        return f"actions {act_space}; only {kinds} actions are supported"
+    if isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) > 1:
+        return f"image-like observations {obs_space}; only a flat (1-D) Box is supported"
     if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        parser.error(f"argument --env-id: {env_id} has observations {obs_space}; "
-                     "only a flat (1-D) Box is supported")
+        return f"observations {obs_space}; only a flat (1-D) Box is supported"
+    return None
+
+
+def np_all_finite(values) -> bool:
+    import numpy as np
+
+    return bool(np.all(np.isfinite(values)))
 
 
 def check_tensorboard(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

@@ -3,6 +3,8 @@ episode data.
 
 Every run of a batch has its own networks. They are stacked: a layer's weights are one tensor
 ``(R, in, out)`` over the R runs, so one batched matrix product serves them all (``StackedMLP``).
+A policy is a ``StackedMLP`` of logits for Discrete actions and a ``GaussianPolicy`` for Box ones;
+``distribution`` gives pi(.|s) of either.
 ``Adam`` keeps each run's own step count, learning rate and moments. ``Episodes`` holds one finished
 episode of each of several runs, padded to a common length, with a mask over the real steps.
 """
@@ -15,9 +17,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from types import SimpleNamespace
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
+from torch.distributions import Categorical, Distribution, Independent, Normal
 
 # The logits come from our own networks and non-finite values are caught after every update;
 # argument validation of every torch distribution would cost about a tenth of an update.
@@ -157,9 +161,94 @@ class StackedMLP(nn.Module):
         return net
 
 
-def policy_network(obs_dim: int, n_actions: int, hidden_size: int,
-                   generators: list[torch.Generator]) -> StackedMLP:
-    """Policy MLPs: ``(G, N, obs_dim) -> (G, N, n_actions)`` logits, one hidden ReLU layer."""
+LOG_STD_INIT = -0.5  # a Gaussian policy's initial log sigma (sigma 0.61); why: see GaussianPolicy
+
+
+class GaussianPolicy(nn.Module):
+    """Diagonal Gaussian policies for Box actions, one per run: pi(a|s) = N(mu(s), sigma^2), the mean
+    mu(s) a ``StackedMLP`` ``(G, N, obs_dim) -> (G, N, act_dim)`` and log sigma a learned,
+    state-independent parameter ``(R, act_dim)``.
+
+    log sigma starts at ``LOG_STD_INIT`` = -0.5, as in Spinning Up's policies: sigma = 0.61 explores
+    a good part of an action range such as Pendulum's [-2, 2] or MountainCarContinuous's [-1, 1]
+    from the start, while most samples stay inside the bounds, where clipping loses nothing.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden_size: int, generators: list[torch.Generator]):
+        super().__init__()
+        self.mean = StackedMLP([obs_dim, hidden_size, act_dim], generators)
+        self.log_std = nn.Parameter(torch.full((len(generators), act_dim), LOG_STD_INIT))
+        self._log_std = self.log_std.detach().numpy()  # a view: follows updates and restores
+
+    def forward(self, x: torch.Tensor, runs: torch.Tensor | None = None) -> torch.Tensor:
+        """The means ``(G, N, act_dim)`` for inputs ``(G, N, obs_dim)`` (``StackedMLP.forward``)."""
+        return self.mean(x, runs)
+
+    def std(self, runs: torch.Tensor | None = None) -> torch.Tensor:
+        """sigma of the runs ``runs`` (all, in order, when None), ``(G, 1, act_dim)``."""
+        log_std = self.log_std if runs is None else self.log_std[runs]
+        return log_std.exp()[:, None, :]
+
+    def outputs(self, obs: np.ndarray) -> np.ndarray:
+        """Every run's mean action ``(R, act_dim)`` for one observation each (NumPy, to act)."""
+        return self.mean.outputs(obs)
+
+    def outputs_of(self, obs: np.ndarray, runs: np.ndarray) -> np.ndarray:
+        """The mean actions ``(G, N, act_dim)`` of ``runs`` (NumPy, to evaluate)."""
+        return self.mean.outputs_of(obs, runs)
+
+    def numpy_std(self, runs: np.ndarray | None = None) -> np.ndarray:
+        """sigma of the runs ``runs`` (all when None), ``(G, act_dim)``, with NumPy."""
+        return np.exp(self._log_std if runs is None else self._log_std[runs])
+
+    def run_state(self, run: int) -> dict:
+        return {"mean": self.mean.run_state(run), "log_std": self.log_std[run].detach().clone()}
+
+    def load_run_state(self, run: int, state: dict) -> None:
+        self.mean.load_run_state(run, state["mean"])
+        with torch.no_grad():
+            self.log_std[run].copy_(state["log_std"])
+
+    def linear_state(self, run: int) -> dict[str, torch.Tensor]:
+        """Run ``run``'s mean net as an ``nn.Sequential`` state dict, and its ``log_std``."""
+        return {**self.mean.linear_state(run), "log_std": self.log_std[run].detach().clone()}
+
+    @classmethod
+    def from_linear_states(cls, states: list[dict[str, torch.Tensor]]) -> GaussianPolicy:
+        """The stacked policies of ``linear_state`` dicts (one per run), e.g. reloaded models."""
+        mean = StackedMLP.from_linear_states([{k: v for k, v in s.items() if k != "log_std"} for s in states])
+        policy = cls(mean.sizes[0], mean.sizes[-1], mean.sizes[1], [torch.Generator() for _ in states])
+        policy.mean.load_state_dict(mean.state_dict())  # in place: its NumPy views stay valid
+        with torch.no_grad():
+            policy.log_std.copy_(torch.stack([s["log_std"] for s in states]))
+        return policy
+
+
+Policy = StackedMLP | GaussianPolicy  # a stacked policy: logits for Discrete actions, a Gaussian for Box
+
+
+def policy_network(obs_dim: int, action_space: gym.Space, hidden_size: int,
+                   generators: list[torch.Generator]) -> Policy:
+    """The policies for ``action_space``, one hidden ReLU layer: for Discrete actions, MLPs
+    ``(G, N, obs_dim) -> (G, N, n_actions)`` of logits; for Box actions, ``GaussianPolicy``."""
+    if isinstance(action_space, gym.spaces.Box):
+        return GaussianPolicy(obs_dim, int(action_space.shape[0]), hidden_size, generators)
+    return StackedMLP([obs_dim, hidden_size, int(action_space.n)], generators)
+
+
+def distribution(policy: Policy, observations: torch.Tensor,
+                 runs: torch.Tensor | None) -> Distribution:
+    """pi(.|s) for observations ``(G, N, obs_dim)``, row g under run ``runs[g]``'s policy: a
+    ``Categorical`` of the logits, or for a ``GaussianPolicy`` a diagonal ``Normal`` whose
+    ``log_prob`` and ``entropy`` sum over the action's dimensions, ``(G, N)`` either way."""
+    if isinstance(policy, GaussianPolicy):
+        return Independent(Normal(policy(observations, runs), policy.std(runs)), 1)
+    return Categorical(logits=policy(observations, runs))
+
+
+def q_network(obs_dim: int, n_actions: int, hidden_size: int,
+              generators: list[torch.Generator]) -> StackedMLP:
+    """Q-value MLPs: ``(G, N, obs_dim) -> (G, N, n_actions)``, one hidden ReLU layer."""
     return StackedMLP([obs_dim, hidden_size, n_actions], generators)
 
 
@@ -297,7 +386,7 @@ class Episodes:
     rows: list[int]  # each row's run (a run's episodes are consecutive rows, in the order played)
     runs: torch.Tensor | None  # ``rows`` as a tensor, for the networks; None: every run once, in order
     observations: torch.Tensor  # (G, P + 1, obs_dim) float32: s_0 .. s_T, s_T the state after the last step
-    actions: torch.Tensor  # (G, P) int64
+    actions: torch.Tensor  # (G, P) int64; Box actions: (G, P, act_dim) float32, as sampled
     mask: torch.Tensor  # (G, P) float32: 1 on the episode's steps, 0 on the padding
     rewards: list[np.ndarray]  # G arrays (T_g,) float32
     terminated: list[bool]  # True: s_T is terminal; False: the episode was truncated (time limit)
@@ -309,11 +398,14 @@ class Episodes:
            args: SimpleNamespace) -> Episodes:
         """The episodes of runs ``rows`` (one row each) of a batch of ``batch_size`` runs, padded to
         the longest ``padded_length``: ``observations[g]`` is ``(T_g + 1, obs_dim)``, ``actions[g]``
-        and ``rewards[g]`` are ``(T_g,)``."""
+        ``(T_g,)`` (Box: ``(T_g, act_dim)``) and ``rewards[g]`` ``(T_g,)``."""
         P = max(padded_length(len(a)) for a in actions)
         G, obs_dim = len(rows), observations[0].shape[-1]
         obs = np.zeros((G, P + 1, obs_dim), dtype=np.float32)
-        act, mask = np.zeros((G, P), dtype=np.int64), np.zeros((G, P), dtype=np.float32)
+        continuous = np.asarray(actions[0]).ndim == 2
+        act = np.zeros((G, P, np.asarray(actions[0]).shape[1]) if continuous else (G, P),
+                       dtype=np.float32 if continuous else np.int64)
+        mask = np.zeros((G, P), dtype=np.float32)
         for g, (o, a) in enumerate(zip(observations, actions, strict=True)):
             obs[g, : len(a) + 1], act[g, : len(a)], mask[g, : len(a)] = o, a, 1.0
         every_run = list(rows) == list(range(batch_size))

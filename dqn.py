@@ -118,7 +118,7 @@ def train(runs: engine.Runs) -> None:
     # for runs without a target network (their target is then Q_theta itself). Without replay a
     # run's ring only holds the transitions since its last update.
     args = runs.args
-    q_network = common.policy_network(runs.obs_dim, runs.n_actions, runs.shared("hidden_size"),
+    q_network = common.q_network(runs.obs_dim, runs.n_actions, runs.shared("hidden_size"),
                                       runs.init_generators())
     target_network = q_network.copy()
     optimizer = common.Adam(q_network.parameters(), lr=args.lr)

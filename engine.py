@@ -76,7 +76,9 @@ class Runs:
                                        for name in vars(jobs[0].args) if name not in RUN_FLAGS})
         self.envs = [gym.make(j.args.env_id) for j in jobs]
         self.obs_dim = int(self.envs[0].observation_space.shape[0])
-        self.n_actions = int(self.envs[0].action_space.n)
+        self.action_space = self.envs[0].action_space  # Discrete, or Box (policy-gradient scripts)
+        self.continuous = isinstance(self.action_space, gym.spaces.Box)
+        self.n_actions = None if self.continuous else int(self.action_space.n)
         self.rngs = [np.random.default_rng(j.seed) for j in jobs]  # actions and replay, per run
         self.episode = np.zeros(self.size, dtype=np.int64)  # the current (or last) episode's number
         self.env_steps = np.zeros(self.size, dtype=np.int64)
@@ -359,14 +361,22 @@ class Runs:
 
     def _collect(self, policy: nn.Module, runs: list[int]) -> list[tuple]:
         """One whole episode of each of ``runs``, all stepping together: for each run, its
-        observations ``(T + 1, obs_dim)``, actions ``(T,)``, rewards ``(T,)`` and whether s_T is
-        terminal."""
+        observations ``(T + 1, obs_dim)``, actions ``(T,)`` (Box: ``(T, act_dim)``, as sampled),
+        rewards ``(T,)`` and whether s_T is terminal.
+
+        Discrete actions sample the softmax of the logits by Gumbel-max; Box actions are
+        mu(s) + sigma * z, z standard normal, sent to the environment clipped to the Box's bounds.
+        Either noise comes from each run's own generator, ``NOISE_BLOCK`` steps at a time."""
         limit = self.envs[0].spec.max_episode_steps if self.envs[0].spec else None
         capacity = limit or 1024
+        width = self.action_space.shape[0] if self.continuous else self.n_actions
         obs_buf = np.zeros((self.size, capacity + 1, self.obs_dim), dtype=np.float32)
-        act_buf = np.zeros((self.size, capacity), dtype=np.int64)
+        act_buf = np.zeros((self.size, capacity, width) if self.continuous else (self.size, capacity),
+                           dtype=np.float32 if self.continuous else np.int64)
         rew_buf = np.zeros((self.size, capacity), dtype=np.float32)
-        noise = np.zeros((self.size, NOISE_BLOCK, self.n_actions), dtype=np.float32)
+        noise = np.zeros((self.size, NOISE_BLOCK, width), dtype=np.float32)
+        if self.continuous:
+            std, low, high = policy.numpy_std(), self.action_space.low, self.action_space.high
         x = self._obs  # each run's current observation; stale rows belong to runs not stepping
         for k in runs:
             self._start_episode(k)
@@ -377,18 +387,23 @@ class Runs:
             while stepping:
                 self._check_stop_now()
                 if t % NOISE_BLOCK == 0:
-                    for k in stepping:  # Gumbel-max: argmax(logits + g) samples Categorical(logits)
-                        noise[k] = self.rngs[k].gumbel(size=(NOISE_BLOCK, self.n_actions))
+                    for k in stepping:  # Box: z; else Gumbel-max: argmax(logits + g) samples Categorical
+                        noise[k] = (self.rngs[k].standard_normal(size=(NOISE_BLOCK, width)) if self.continuous
+                                    else self.rngs[k].gumbel(size=(NOISE_BLOCK, width)))
                 if t == capacity:  # an episode longer than the buffers (no time limit): grow them
                     obs_buf, act_buf, rew_buf = (np.concatenate([b, np.zeros_like(b[:, :capacity])], axis=1)
                                                  for b in (obs_buf, act_buf, rew_buf))
                     capacity *= 2
                 scores = policy.outputs(x)
-                scores += noise[:, t % NOISE_BLOCK]
-                actions = scores.argmax(1).tolist()
+                if self.continuous:
+                    actions = scores + std * noise[:, t % NOISE_BLOCK]  # a ~ N(mu(s), sigma^2)
+                    sent = np.clip(actions, low, high)
+                else:
+                    scores += noise[:, t % NOISE_BLOCK]
+                    actions = sent = scores.argmax(1).tolist()
                 still = []
                 for k in stepping:
-                    obs, reward, term, trunc, _ = envs[k].step(actions[k])
+                    obs, reward, term, trunc, _ = envs[k].step(sent[k])
                     act_buf[k, t], rew_buf[k, t], obs_buf[k, t + 1] = actions[k], reward, obs
                     returns[k] += reward
                     if term or trunc:
@@ -472,7 +487,7 @@ class Runs:
         seeds = [evaluation.episode_seeds(self.jobs[k].seed, 0 if final else int(self._evals_done[k]) + 1,
                                           int(episodes[0])) for k in runs]
         actor = self._actor()
-        results = self._evaluator.play(lambda obs: actor.outputs_of(obs, index), seeds)
+        results = self._evaluator.play(evaluation.chooser(actor, index), seeds)
         for k, result in zip(runs, results, strict=True):
             summary = result.summary()
             try:

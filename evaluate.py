@@ -7,13 +7,14 @@
 
 Each model plays --episodes episodes in its environment, each from env.reset(seed=s) with seeds
 drawn from --seed (as the runs' own evaluations draw them). By default a model acts greedily: the
-most probable action of a policy, the highest Q-value of DQN. --sample samples a policy's actions
-instead. With the defaults (100 episodes, each model's own run seed) a model's result repeats the
-final evaluation in its run's JSON. One line per model:
+most probable action of a policy (a Gaussian policy's mean), the highest Q-value of DQN. --sample
+samples a policy's actions instead. With the defaults (100 episodes, each model's own run seed) a
+model's result repeats the final evaluation in its run's JSON. One line per model:
     <path>: mean 500.0 ± 0.0 over 100 episodes (greedy)
 
 Loading a model runs no training code: it is a dict of tensors and plain values (torch.load with
-weights_only=True), whose networks are nn.Sequential(Linear, ReLU, Linear) state dicts.
+weights_only=True), whose networks are nn.Sequential(Linear, ReLU, Linear) state dicts (a Gaussian
+policy's with its log_std beside them).
 """
 
 from __future__ import annotations
@@ -66,15 +67,20 @@ def load_model(path: Path) -> dict:
 
 
 def actor(model: dict, initial: bool):
-    """The acting network of ``model`` as a one-run ``StackedMLP``; with ``initial``, the one its
-    run started from (the same seed's initial weights)."""
+    """The acting network of ``model`` as a one-run ``StackedMLP`` (or ``GaussianPolicy``); with
+    ``initial``, the one its run started from (the same seed's initial weights)."""
     import torch
 
     import common
 
-    net = common.StackedMLP.from_linear_states([model["networks"][model["actor"]]])
+    state = model["networks"][model["actor"]]
+    kind = common.GaussianPolicy if "log_std" in state else common.StackedMLP
+    net = kind.from_linear_states([state])
     if initial:
-        net = common.StackedMLP(net.sizes, [torch.Generator().manual_seed(model["seed"])])
+        init = [torch.Generator().manual_seed(model["seed"])]
+        sizes = net.mean.sizes if kind is common.GaussianPolicy else net.sizes
+        net = (common.GaussianPolicy(sizes[0], sizes[-1], sizes[1], init) if kind is common.GaussianPolicy
+               else common.StackedMLP(sizes, init))
     return net
 
 
@@ -88,11 +94,14 @@ def check_env(model: dict, path: Path, env_id: str | None) -> None:
         env = gym.make(model["env_id"])
     except Exception as exc:
         raise BadInput(f"{path}: cannot make its environment {model['env_id']!r}: {exc}") from None
-    shape, actions = env.observation_space.shape, getattr(env.action_space, "n", None)
+    box = isinstance(env.action_space, gym.spaces.Box)
+    shape = env.observation_space.shape
+    actions = env.action_space.shape[0] if box else getattr(env.action_space, "n", None)
     env.close()
-    layers = model["networks"][model["actor"]]
+    layers = {k: v for k, v in model["networks"][model["actor"]].items() if k != "log_std"}
     inputs, outputs = layers["0.weight"].shape[1], layers[f"{len(layers) - 2}.weight"].shape[0]
-    if shape != (inputs,) or actions != outputs:
+    gaussian = "log_std" in model["networks"][model["actor"]]
+    if shape != (inputs,) or actions != outputs or box != gaussian:
         raise BadInput(f"{path}: its networks do not fit {model['env_id']} "
                        f"(observations {shape}, actions {actions})")
 
@@ -105,7 +114,7 @@ def evaluate(model: dict, net, episodes: int, seed: int, sample: bool) -> dict:
     rngs = [np.random.default_rng([seed, 1])] if sample else None
     evaluator = evaluation.Evaluator(model["env_id"])
     try:
-        result = evaluator.play(lambda obs: net.outputs_of(obs, np.array([0])), seeds, rngs)[0]
+        result = evaluator.play(evaluation.chooser(net, np.array([0]), rngs), seeds)[0]
     finally:
         evaluator.close()
     return result.summary()
@@ -124,7 +133,8 @@ def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: f
 
     env = gym.make(model["env_id"], render_mode="rgb_array")
     obs, _ = env.reset(seed=evaluation.episode_seeds(seed, 0, 1)[0])
-    rng = np.random.default_rng([seed, 1])
+    act = evaluation.chooser(net, np.array([0]), [np.random.default_rng([seed, 1])] if sample else None)
+    box = isinstance(env.action_space, gym.spaces.Box)
     frames, done = [], False
     while not done:
         frame = env.render()
@@ -133,10 +143,9 @@ def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: f
             size = (max(1, round(width * scale)), max(1, round(height * scale)))
             frame = np.asarray(Image.fromarray(frame).resize(size, Image.LANCZOS))
         frames.append(frame)
-        scores = net.outputs_of(np.asarray(obs, dtype=np.float32)[None, None], np.array([0]))[0, 0]
-        if sample:
-            scores = scores + rng.gumbel(size=scores.shape)
-        obs, _, terminated, truncated, _ = env.step(int(scores.argmax()))
+        action = act(np.asarray(obs, dtype=np.float32)[None, None])[0, 0]
+        action = np.clip(action, env.action_space.low, env.action_space.high) if box else int(action)
+        obs, _, terminated, truncated, _ = env.step(action)
         done = terminated or truncated
     env.close()
     fps = env.metadata.get("render_fps", 50)

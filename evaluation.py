@@ -3,8 +3,9 @@
 Each episode starts from ``env.reset(seed=s)`` with its own seed ``s`` (``episode_seeds``), so an
 evaluation depends only on the policy and the seeds: not on training's environments or random
 streams, nor on which other runs are evaluated beside it. The policy acts greedily (the argmax of
-its outputs: the policy's logits, DQN's Q-values), or samples its softmax with Gumbel noise from a
-generator of the evaluation's own.
+its outputs: the policy's logits, DQN's Q-values; a Gaussian policy's mean), or samples its
+distribution with noise from a generator of the evaluation's own (``chooser``). Box actions are
+clipped to the bounds, as in training.
 
 All episodes of all runs step in lockstep, one batched forward pass a step. CartPole's step in
 gymnasium's ``CartPoleVectorEnv`` (one call for all episodes; it computes CartPoleEnv's steps to the
@@ -21,7 +22,26 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv, CartPoleVectorEnv
 
-Act = Callable[[np.ndarray], np.ndarray]  # observations (R, E, obs_dim) -> scores (R, E, n_actions)
+from common import GaussianPolicy, Policy
+
+Act = Callable[[np.ndarray], np.ndarray]  # observations (R, E, obs_dim) -> actions (R, E[, act_dim])
+
+
+def chooser(policy: Policy, runs: np.ndarray, rngs: list[np.random.Generator] | None = None) -> Act:
+    """How the nets of ``runs`` of ``policy`` (a policy, or DQN's Q-network) act: greedily, or with
+    ``rngs`` (one per run) sampled: Gumbel-max over the logits, or mu(s) + sigma * z."""
+    gaussian = isinstance(policy, GaussianPolicy)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        out = policy.outputs_of(obs, runs)
+        if rngs is None:
+            return out if gaussian else out.argmax(-1)
+        if gaussian:
+            z = np.stack([g.standard_normal(size=out.shape[1:]) for g in rngs])
+            return out + policy.numpy_std(runs)[:, None, :] * z
+        return (out + np.stack([g.gumbel(size=out.shape[1:]) for g in rngs])).argmax(-1)
+
+    return act
 
 
 def episode_seeds(seed: int, stream: int, episodes: int) -> list[int]:
@@ -50,14 +70,13 @@ class Evaluator:
         self.env_id = env_id
         self._envs: list[gym.Env] = [gym.make(env_id)]
         self._vector: CartPoleVectorEnv | None = None
-        spec = self._envs[0].spec
+        spec, self._space = self._envs[0].spec, self._envs[0].action_space
         self._cartpole = type(self._envs[0].unwrapped) is CartPoleEnv and spec is not None \
             and spec.vector_entry_point is not None
 
-    def play(self, act: Act, seeds: list[list[int]], rngs: list[np.random.Generator] | None = None
-             ) -> list[Result]:
-        """One episode per seed, ``seeds[r]`` for run r (the same number for every run); greedy
-        unless ``rngs`` (one per run) are given to sample with."""
+    def play(self, act: Act, seeds: list[list[int]]) -> list[Result]:
+        """One episode per seed, ``seeds[r]`` for run r (the same number for every run), each run
+        acting by ``act`` (``chooser``)."""
         runs, per_run = len(seeds), len(seeds[0])
         n = runs * per_run
         while len(self._envs) < n:
@@ -72,10 +91,10 @@ class Evaluator:
         returns, lengths = np.zeros(n), np.zeros(n, dtype=np.int64)
         running = np.ones(n, dtype=bool)
         while running.any():
-            scores = act(obs.reshape(runs, per_run, -1))
-            if rngs is not None:
-                scores = scores + np.stack([g.gumbel(size=scores.shape[1:]) for g in rngs])
-            actions = scores.reshape(n, -1).argmax(-1)
+            actions = np.asarray(act(obs.reshape(runs, per_run, -1)))
+            actions = actions.reshape(n, *actions.shape[2:])
+            if isinstance(self._space, gym.spaces.Box):
+                actions = np.clip(actions, self._space.low, self._space.high)
             if vector is not None:
                 next_obs, rewards, terminated, truncated, _ = vector.step(actions)
                 vector.prev_done[:] = False  # no autoreset: an ended episode is only ignored

@@ -7,7 +7,8 @@ to <results-dir>/<env-id>/figures/ by default:
   figure2b_dqn_vs_a2c.{png,pdf}   the best DQN variant (by final return) against A2C and A2C + entropy
   figure3_reinforce.{png,pdf} ... every run of one algorithm (thin) and their mean (thick);
                                   runs_<variant> for the DQN variants
-  summary.md, summary.csv         final return (mean and IQM), steps to reach 475, area under the curve
+  summary.md, summary.csv         final return (mean and IQM), steps to reach the environment's
+                                  reward threshold (if it has one), area under the curve
   performance_profiles.{png,pdf}  the fraction of runs whose final return exceeds tau, per method
   claims.md, claims.csv           the report's pairwise claims tested with the probability of
                                   improvement, at its 5 seeds and at all of them
@@ -15,7 +16,7 @@ to <results-dir>/<env-id>/figures/ by default:
 
 With --sweep DIR [DIR ...] (folders written by sweep.py, over the same flags) it writes instead, to
 <results-dir>/sweeps/figures/ by default:
-  ablation_<flags>.{png,pdf}      final return and steps to reach 475 against the swept value
+  ablation_<flags>.{png,pdf}      final return and steps to reach the threshold against the swept value
   curves_<sweep>.{png,pdf}        the mean learning curve of each setting of one sweep
   summary_<sweep>.md, .csv        the summary table with a row per setting
 
@@ -58,7 +59,6 @@ FIGURE_NUMBER = {"reinforce": 3, "actor_critic": 4, "a2c": 5, "a2c_entropy": 6}
 FIRST_COLUMNS = ["episode", "env_steps", "return", "length"]
 FINAL_EPISODES = 100  # the final return is the mean of each run's last 100 episodes
 FINAL_EVALUATION = 100  # episodes of the final evaluation (the scripts' --final-eval-episodes)
-SOLVED = 475.0  # CartPole-v1's threshold: a 100-episode mean of at least 475
 REPORT_SEEDS = 5  # the report's protocol: the claims are tested on the first 5 seeds, and on all
 CLAIMS = [  # (X, Y, the report's claim, whether it orders them): tested with P(X > Y) of final returns
     ("a2c_entropy", "a2c", "A2C with entropy > A2C", True),
@@ -221,7 +221,19 @@ def mean_and_ci(samples: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndar
     return mean, np.where(np.isnan(low), mean, low), np.where(np.isnan(high), mean, high)
 
 
-def steps_to_threshold(run: RunData, threshold: float = SOLVED, episodes: int = FINAL_EPISODES) -> float:
+def reward_threshold(env_id: str) -> float | None:
+    """The return at which gymnasium calls ``env_id`` solved (its spec's ``reward_threshold``: 475
+    for CartPole-v1, -100 for Acrobot-v1), or None where it has none (Pendulum-v1)."""
+    import gymnasium as gym
+
+    try:
+        threshold = gym.spec(env_id.rpartition(":")[2]).reward_threshold
+    except gym.error.Error:
+        return None
+    return None if threshold is None else float(threshold)
+
+
+def steps_to_threshold(run: RunData, threshold: float, episodes: int = FINAL_EPISODES) -> float:
     """Env steps at which the mean of the last ``episodes`` episodes first reaches ``threshold``
     (``inf`` if it never does)."""
     if len(run.returns) < episodes:
@@ -250,14 +262,17 @@ def final_returns(alg: AlgorithmRuns) -> np.ndarray:
     return np.array([r.returns[-FINAL_EPISODES:].mean() for r in alg.runs])
 
 
-def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int,
+def summarize(alg: AlgorithmRuns, grid: np.ndarray, window: int, threshold: float | None,
               reps: int = reliable_statistics.REPS) -> Summary:
+    """The summary of one method's (or sweep setting's) runs; the steps to reach ``threshold``
+    are left out (NaN, no run counted as never) when it is None."""
     nan3 = (float("nan"),) * 3
     if not alg.runs:
         return Summary(alg.name, 0, len(alg.incomplete), nan3, float("nan"), 0, nan3)
     final = final_returns(alg)
     auc = np.array([on_grid(r, grid, window).mean() for r in alg.runs])
-    solve = np.array([steps_to_threshold(r) for r in alg.runs])
+    solve = np.array([steps_to_threshold(r, threshold) if threshold is not None else np.nan
+                      for r in alg.runs])
     evaluated = np.array([r.final_evaluation for r in alg.runs if r.final_evaluation is not None])
     aggregates = reliable_statistics.aggregates({alg.name: final}, reps=reps)[alg.name]
     return Summary(alg.name, len(alg.runs), len(alg.incomplete), aggregates.mean, float(np.median(solve)),
@@ -367,11 +382,10 @@ def plot(algorithms: list[AlgorithmRuns], summaries: list[Summary], grid: np.nda
     return written
 
 
-def style(ax, title: str, ylabel: str = "smoothed episode return") -> None:
+def style(ax, title: str, ylabel: str = "episode return") -> None:
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
-    ax.set_ylim(0, 520)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
 
@@ -385,21 +399,23 @@ def fmt_steps(steps: float) -> str:
     return "never" if np.isinf(steps) else ("-" if np.isnan(steps) else f"{steps:,.0f}")
 
 
-def write_summary(summaries: list[Summary], out_dir: Path, window: int, stem: str = "summary",
-                  row_name: str = "algorithm") -> list[Path]:
+def write_summary(summaries: list[Summary], out_dir: Path, window: int, threshold: float | None,
+                  env_id: str, stem: str = "summary", row_name: str = "algorithm") -> list[Path]:
     """``<stem>.md`` and ``<stem>.csv``: one row per algorithm, with the report's stated level, or
     one row per sweep setting (``row_name="setting"``), without it."""
-    report = row_name == "algorithm"
+    report = row_name == "algorithm" and env_id == "CartPole-v1"  # the levels the report states
+    solve = threshold is not None
     md = out_dir / f"{stem}.md"
     columns = [row_name, "runs (incomplete)", "final return, mean [95% CI]", "final return, IQM [95% CI]",
                f"final evaluation return ({FINAL_EVALUATION} greedy episodes), mean [95% CI]",
-               f"steps to 100-episode mean {SOLVED:.0f}, median (runs never)",
+               *([f"steps to 100-episode mean {threshold:g}, median (runs never)"] if solve else []),
                "AUC: mean smoothed return over steps [95% CI]", *(["the report's level"] if report else [])]
     lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     for s in summaries:
         cells = [label(s.name), f"{s.runs} ({s.incomplete})", fmt_ci(s.final), fmt_ci(s.final_iqm),
                  fmt_ci(s.final_evaluation),
-                 f"{fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs})", fmt_ci(s.auc),
+                 *([f"{fmt_steps(s.median_steps_to_solve)} ({s.never_solved}/{s.runs})"] if solve else []),
+                 fmt_ci(s.auc),
                  *([ALGORITHMS.get(s.name, ("", "", "-"))[2]] if report else [])]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
@@ -416,13 +432,15 @@ def write_summary(summaries: list[Summary], out_dir: Path, window: int, stem: st
                          "final_return_ci_high", "final_return_iqm", "final_return_iqm_ci_low",
                          "final_return_iqm_ci_high", "final_eval_mean", "final_eval_ci_low",
                          "final_eval_ci_high",
-                         "steps_to_475_median", "runs_never_475", "auc_mean",
+                         *(["steps_to_threshold_median", "runs_never_threshold"] if solve else []),
+                         "auc_mean",
                          "auc_ci_low", "auc_ci_high", *(["report_level"] if report else [])])
         for s in summaries:
             writer.writerow([s.name, s.runs, s.incomplete, *(f"{x:.3f}" for x in s.final),
                              *(f"{x:.3f}" for x in s.final_iqm),
                              *(f"{x:.3f}" for x in s.final_evaluation),
-                             s.median_steps_to_solve, s.never_solved, *(f"{x:.3f}" for x in s.auc),
+                             *([s.median_steps_to_solve, s.never_solved] if solve else []),
+                             *(f"{x:.3f}" for x in s.auc),
                              *([ALGORITHMS.get(s.name, ("", "", ""))[2]] if report else [])])
     return [md, path]
 
@@ -568,8 +586,9 @@ def load_sweep(folder: Path) -> Sweep:
 
 
 def plot_sweeps(sweeps: list[Sweep], summaries: list[list[Summary]], grid: np.ndarray, window: int,
-                out_dir: Path, formats: list[str]) -> list[Path]:
-    """The ablation figure (all sweeps on one pair of axes) and each sweep's learning curves."""
+                out_dir: Path, formats: list[str], threshold: float | None) -> list[Path]:
+    """The ablation figure (all sweeps on one pair of axes; the steps to ``threshold`` below, if
+    there is one) and each sweep's learning curves."""
     plt = pyplot()
     written: list[Path] = []
     save = saver(out_dir, formats, written)
@@ -580,7 +599,9 @@ def plot_sweeps(sweeps: list[Sweep], summaries: list[list[Summary]], grid: np.nd
         return setting.split("=", 1)[1] if one_axis else setting
 
     ticks = list(dict.fromkeys(tick(a.name) for sweep in sweeps for a in sweep.settings))
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 8), sharex=True)
+    panels = 2 if threshold is not None else 1
+    fig, axes = plt.subplots(panels, 1, figsize=(8, 4 * panels), sharex=True, squeeze=False)
+    top, bottom = axes[0][0], axes[-1][0]
     for sweep, rows in zip(sweeps, summaries, strict=True):
         colour_ = colour(sweep.description["results_name"])
         x = np.array([ticks.index(tick(a.name)) for a in sweep.settings], dtype=float)
@@ -588,8 +609,10 @@ def plot_sweeps(sweeps: list[Sweep], summaries: list[list[Summary]], grid: np.nd
         mean, low, high = (np.array([s.final[k] for s in rows]) for k in range(3))
         top.errorbar(x[done], mean[done], yerr=[(mean - low)[done], (high - mean)[done]], marker="o",
                      capsize=4, color=colour_, label=f"{sweep.label} ({sweep.name})")
+        if threshold is None:
+            continue
         for xi, alg in zip(x, sweep.settings, strict=True):
-            steps = np.array([steps_to_threshold(r) for r in alg.runs])
+            steps = np.array([steps_to_threshold(r, threshold) for r in alg.runs])
             never = np.isinf(steps)
             bottom.scatter(np.full(never.size, xi), np.where(never, grid[-1], steps), s=25, alpha=0.7,
                            edgecolors=colour_, facecolors=["none" if n else colour_ for n in never])
@@ -598,16 +621,16 @@ def plot_sweeps(sweeps: list[Sweep], summaries: list[list[Summary]], grid: np.nd
         bottom.plot(x[finite], medians[finite], color=colour_, marker="_", markersize=20, linestyle="-",
                     label=f"{sweep.label}: median")
     top.set_ylabel(f"final return (last {FINAL_EPISODES} episodes)")
-    top.set_ylim(0, 520)
     top.set_title("mean over seeds, 95% bootstrap CI", fontsize=10)
-    bottom.axhline(grid[-1], color="black", linewidth=0.5)
-    bottom.set_ylim(0, grid[-1] * 1.05)
-    bottom.set_ylabel(f"steps to a {FINAL_EPISODES}-episode mean of {SOLVED:.0f}")
-    bottom.set_title(f"each seed (hollow at the top: never within {grid[-1]:,.0f} steps) and the median",
-                     fontsize=10)
+    if threshold is not None:
+        bottom.axhline(grid[-1], color="black", linewidth=0.5)
+        bottom.set_ylim(0, grid[-1] * 1.05)
+        bottom.set_ylabel(f"steps to a {FINAL_EPISODES}-episode mean of {threshold:g}")
+        bottom.set_title(f"each seed (hollow at the top: never within {grid[-1]:,.0f} steps) and the median",
+                         fontsize=10)
     bottom.set_xticks(range(len(ticks)), ticks)
     bottom.set_xlabel(", ".join(axes_names))
-    for ax in (top, bottom):
+    for ax in {id(top): top, id(bottom): bottom}.values():
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     save(fig, f"ablation_{'_'.join(axes_names)}")
@@ -648,10 +671,14 @@ def sweep_main(args: argparse.Namespace) -> int:
     grid = np.linspace(0, int(min(r.env_steps[-1] for r in runs)), args.grid_points)
     out_dir = args.out_dir or args.sweep[0].parent / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
-    summaries = [[summarize(a, grid, args.window, args.bootstrap_reps) for a in s.settings] for s in sweeps]
-    written = plot_sweeps(sweeps, summaries, grid, args.window, out_dir, args.formats)
+    env_id = sweeps[0].description["env_id"]
+    threshold = reward_threshold(env_id)
+    summaries = [[summarize(a, grid, args.window, threshold, args.bootstrap_reps) for a in s.settings]
+                 for s in sweeps]
+    written = plot_sweeps(sweeps, summaries, grid, args.window, out_dir, args.formats, threshold)
     for sweep, rows in zip(sweeps, summaries, strict=True):
-        written += write_summary(rows, out_dir, args.window, stem=f"summary_{sweep.name}", row_name="setting")
+        written += write_summary(rows, out_dir, args.window, threshold, env_id, stem=f"summary_{sweep.name}",
+                                 row_name="setting")
         if args.readme is not None and not update_readme(args.readme, f"sweep-{sweep.name}",
                                                          out_dir / f"summary_{sweep.name}.md"):
             return 1
@@ -719,8 +746,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--formats", nargs="+", default=["png", "pdf"], choices=["png", "pdf", "svg"],
                         help="figure file formats")
     parser.add_argument("--readme", type=Path, default=None,
-                        help="also put the summary table into this file's <!-- summary --> block "
-                             "(with --sweep: each sweep's into its <!-- sweep-<name> --> block)")
+                        help="also put the summary table into this file's <!-- summary --> block and "
+                             "the claims into <!-- claims --> (other environments than CartPole-v1: "
+                             "<!-- summary-<env-id> -->, <!-- claims-<env-id> -->; with --sweep: each "
+                             "sweep's table into its <!-- sweep-<name> --> block)")
     parser.add_argument("--sweep", type=Path, nargs="+", default=None, metavar="DIR",
                         help="draw the ablation of these sweep folders (written by sweep.py) instead")
     return parser
@@ -749,19 +778,22 @@ def main(argv: list[str] | None = None) -> int:
     grid = np.linspace(0, total, args.grid_points)
     out_dir = args.out_dir or args.results_dir / args.env_id / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
-    summaries = [summarize(a, grid, args.window, args.bootstrap_reps) for a in algorithms]
+    threshold = reward_threshold(args.env_id)
+    summaries = [summarize(a, grid, args.window, threshold, args.bootstrap_reps) for a in algorithms]
     written = plot(algorithms, summaries, grid, args.window, out_dir, args.formats, args.env_id)
-    written += write_summary(summaries, out_dir, args.window)
+    written += write_summary(summaries, out_dir, args.window, threshold, args.env_id)
     most = max(len(a.runs) for a in complete)
     tested = [tested_claims(algorithms, n, args.bootstrap_reps)
               for n in sorted({min(REPORT_SEEDS, most), most})]
     if any(tested):
         written += write_claims(tested, out_dir)
     written += plot_evidence(algorithms, tested, out_dir, args.formats, args.env_id, args.bootstrap_reps)
-    if args.readme is not None and not update_readme(args.readme, "summary", out_dir / "summary.md"):
+    suffix = "" if args.env_id == "CartPole-v1" else f"-{args.env_id}"  # the README's blocks
+    if (args.readme is not None
+            and not update_readme(args.readme, f"summary{suffix}", out_dir / "summary.md")):
         return 1
     if (args.readme is not None and any(tested)
-            and not update_readme(args.readme, "claims", out_dir / "claims.md")):
+            and not update_readme(args.readme, f"claims{suffix}", out_dir / "claims.md")):
         return 1
     for a in algorithms:
         for reason in a.incomplete:

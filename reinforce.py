@@ -8,14 +8,13 @@ The seeds of one command train together, each exactly its own run (see engine.py
 import numerics  # noqa: F401  (first: pins torch's and NumPy's code paths before they load)
 
 import torch
-from torch.distributions import Categorical
 
 import cli
 import common
 import engine
 
 
-def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor]:
+def losses(policy: common.Policy, episodes: common.Episodes) -> tuple[torch.Tensor, torch.Tensor]:
     """Policy loss of each episode ``(G,)``, and the policy's entropy per step ``(G, P)``."""
     args = episodes.args  # each episode's run's flags, (G,)
     observations = episodes.observations  # (G, P + 1, obs_dim): s_0 .. s_T, then zeros
@@ -24,7 +23,7 @@ def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.
     returns = episodes.discounted_returns(args.gamma)  # (G, P)
 
     # Policy gradient: weight each log pi(a_t|s_t) by G_t, over the episode's own steps.
-    dist = Categorical(logits=policy(observations[:, :-1], episodes.runs))
+    dist = common.distribution(policy, observations[:, :-1], episodes.runs)
     policy_loss = -(returns * dist.log_prob(episodes.actions) * episodes.mask).sum(-1)
     return policy_loss, dist.entropy()
 
@@ -32,7 +31,7 @@ def losses(policy: common.StackedMLP, episodes: common.Episodes) -> tuple[torch.
 def train(runs: engine.Runs) -> None:
     # Network: each run's policy pi_theta(a|s), stacked, initialised from the run's seed; Adam with
     # each run's own state and learning rate.
-    policy = common.policy_network(runs.obs_dim, runs.n_actions, runs.shared("hidden_size"),
+    policy = common.policy_network(runs.obs_dim, runs.action_space, runs.shared("hidden_size"),
                                    runs.init_generators())
     optimizer = common.Adam(policy.parameters(), lr=runs.args.lr)
     runs.track(policy=policy, optimizer=optimizer)

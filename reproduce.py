@@ -5,6 +5,7 @@ Figure 2 with their seeds, then the figures and the summary.
     python reproduce.py --seeds 20            # 8 x 20 runs: the committed results
     python reproduce.py --total-steps 100000  # a quicker, smaller version
     python reproduce.py --ablations           # and then the README's four ablation sweeps
+    python reproduce.py --beyond-cartpole     # and the policy-gradient methods on Acrobot and Pendulum
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
 rules: completed runs are skipped, interrupted ones resume, nothing is overwritten without --force),
@@ -15,6 +16,9 @@ With the default --results-dir, the summary tables in README.md are regenerated 
 The ablations are sweeps (sweep.py), each setting with --ablation-seeds seeds: the n-step depth of AC
 and of A2C, and the entropy coefficient and the episodes per update of A2C + entropy, drawn by
 plot_results.py --sweep.
+
+--beyond-cartpole runs the four policy-gradient scripts on Acrobot-v1 and Pendulum-v1 with the
+flags of BEYOND_CARTPOLE (the README says why each), and draws each environment's figures.
 
 A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
 (compare.py): identical rows, or final returns that agree statistically, or that differ.
@@ -55,6 +59,13 @@ ABLATIONS = [  # (script, --grid); sweeps over the same flag share one figure
 ]
 
 
+BEYOND_CARTPOLE = {  # env: (steps per run, flags of the scripts that have them); why these: the README
+    "Acrobot-v1": (300_000, {"--lr": "0.002", "--n-step": "5"}),
+    "Pendulum-v1": (2_000_000, {"--gamma": "0.9", "--lr": "0.003", "--n-step": "20"}),
+}
+POLICY_GRADIENT = [reinforce, actor_critic, a2c, a2c_entropy]
+
+
 def ablation_name(script: str, grid: str) -> str:
     return f"{script}-{grid.split('=')[0]}"  # the README's blocks are named after it
 
@@ -78,6 +89,35 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     return 0
 
 
+def beyond_cartpole_jobs(args) -> dict[str, list]:
+    """The jobs of each environment beyond CartPole: the four policy-gradient scripts, --seeds seeds."""
+    jobs = {}
+    for env_id, (steps, extra) in BEYOND_CARTPOLE.items():
+        jobs[env_id] = []
+        for script in POLICY_GRADIENT:
+            script_parser = script.parser()
+            known = [item for flag, value in extra.items() if flag in script_parser._option_string_actions
+                     for item in (flag, value)]
+            script_args = script_parser.parse_args([
+                "--env-id", env_id, "--total-steps", str(steps), "--runs", str(args.seeds), "--seed",
+                str(args.seed), "--results-dir", str(args.results_dir), "--checkpoint-every",
+                str(args.checkpoint_every), "--gzip", *known])
+            jobs[env_id] += script_parser.jobs(script.train, script_args)
+    return jobs
+
+
+def run_beyond_cartpole(args, parser, readme: list[str]) -> int:
+    """Train the runs beyond CartPole (all environments behind one progress bar), then draw each
+    environment's figures and summary."""
+    jobs = beyond_cartpole_jobs(args)
+    status = workers.launch([job for env_jobs in jobs.values() for job in env_jobs], args, parser)
+    for env_id in jobs:
+        if status == 0:
+            status = plot_results.main(["--results-dir", str(args.results_dir), "--env-id", env_id,
+                                        "--algorithms", *(s.__name__ for s in POLICY_GRADIENT), *readme])
+    return status
+
+
 def build_parser() -> cli.ArgumentParser:
     parser = cli.ArgumentParser(prog="reproduce.py", description=__doc__,
                                    formatter_class=cli.HelpFormatter)
@@ -90,6 +130,9 @@ def build_parser() -> cli.ArgumentParser:
                         help="then run and draw the ablation sweeps (18 settings)")
     parser.add_argument("--ablation-seeds", type=cli.positive_int, default=10,
                         help="seeded runs per setting of each ablation sweep")
+    parser.add_argument("--beyond-cartpole", action="store_true",
+                        help="then run and draw the policy-gradient methods on "
+                             f"{' and '.join(BEYOND_CARTPOLE)} (--seeds seeds each)")
     parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
                         help="end with a verdict on each method against the runs in DIR (compare.py) "
                              "(default: this project's results/, unless --results-dir is results/ itself)")
@@ -126,6 +169,13 @@ def main() -> None:
             took = minutes(time.monotonic() - clock)
             report_time("ablations-time", f"{numerics.cpu_model()}, {args.workers} workers: the "
                         f"{len(ABLATIONS)} sweeps trained and were drawn in {took}.", in_repo)
+    if status == 0 and args.beyond_cartpole:
+        started, clock = runfiles.now(), time.monotonic()
+        status = run_beyond_cartpole(args, parser, readme)
+        if status == 0:
+            report_time("beyond-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
+                        f"{' and '.join(BEYOND_CARTPOLE)} trained and were drawn in "
+                        f"{minutes(time.monotonic() - clock)}.", in_repo)
     against = args.compare or (None if in_repo else root / "results")
     if status == 0 and against is not None:
         status = verdicts(args, against)

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
+from gymnasium.spaces import Discrete
 from torch import nn
 
 import a2c
@@ -30,7 +31,7 @@ def generators(seeds):
 
 def test_each_run_starts_as_its_own_nn_linear_layers_under_its_seed():
     init = generators([3, 7])
-    policy = common.policy_network(4, 2, 16, init)
+    policy = common.policy_network(4, Discrete(2), 16, init)
     value = common.value_network(4, 16, init)  # continues each run's stream after its policy
     for r, seed in enumerate([3, 7]):
         torch.manual_seed(seed)
@@ -41,7 +42,7 @@ def test_each_run_starts_as_its_own_nn_linear_layers_under_its_seed():
 
 
 def test_numpy_outputs_equal_the_torch_forward_and_follow_updates():
-    policy = common.policy_network(4, 3, 16, generators([0, 1, 2]))
+    policy = common.policy_network(4, Discrete(3), 16, generators([0, 1, 2]))
     obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
     for _ in range(2):  # before and after an update: the NumPy arrays are views, not copies
         with torch.no_grad():
@@ -54,11 +55,11 @@ def test_numpy_outputs_equal_the_torch_forward_and_follow_updates():
 
 def test_numpy_outputs_of_a_run_do_not_depend_on_the_batch():
     seeds = list(range(13))
-    batch = common.policy_network(4, 2, 128, generators(seeds))
+    batch = common.policy_network(4, Discrete(2), 128, generators(seeds))
     obs = np.random.default_rng(1).normal(size=(13, 4)).astype(np.float32)
     together = batch.outputs(obs)
     for r in (0, 5, 12):
-        alone = common.policy_network(4, 2, 128, generators([seeds[r]])).outputs(obs[r:r + 1])
+        alone = common.policy_network(4, Discrete(2), 128, generators([seeds[r]])).outputs(obs[r:r + 1])
         assert np.array_equal(together[r], alone[0])
 
 
@@ -97,7 +98,7 @@ def update(script, seeds: list[int], data: list[tuple], members: list[int] | Non
     ``members`` (all by default). Returns, per member, the logged losses and the new parameters."""
     members = list(range(len(seeds))) if members is None else members
     init = generators(seeds)
-    nets = [common.policy_network(4, 2, 128, init)]
+    nets = [common.policy_network(4, Discrete(2), 128, init)]
     if script is not reinforce:
         nets.append(common.value_network(4, 128, init))
     optimizer = common.Adam([p for n in nets for p in n.parameters()], lr=np.full(len(seeds), ARGS["lr"]))
@@ -159,7 +160,7 @@ def test_a_runs_update_does_not_depend_on_how_far_its_episode_is_padded(script):
 def update_on(script, seed: int, episodes: common.Episodes) -> list[torch.Tensor]:
     """One update of a single run (seed) on these episodes: its logged losses and new parameters."""
     init = generators([seed])
-    nets = [common.policy_network(4, 2, 128, init)]
+    nets = [common.policy_network(4, Discrete(2), 128, init)]
     if script is not reinforce:
         nets.append(common.value_network(4, 128, init))
     optimizer = common.Adam([p for n in nets for p in n.parameters()], lr=np.full(1, ARGS["lr"]))
@@ -179,7 +180,7 @@ def test_a_runs_dqn_update_does_not_depend_on_its_batch():
 
     def run(seeds, learners):
         init = generators(seeds)
-        q = common.policy_network(4, 2, 128, init)
+        q = common.q_network(4, 2, 128, init)
         target = q.copy()
         optimizer = common.Adam(q.parameters(), lr=np.full(len(seeds), 2.5e-4))
         batch = tuple(torch.from_numpy(np.stack(x)) for x in zip(*[minibatch(seeds[r]) for r in learners],

@@ -4,6 +4,7 @@ the first reset is seeded."""
 import gymnasium as gym
 import numpy as np
 import torch
+from gymnasium.spaces import Discrete
 from helpers import make_runs
 
 import a2c
@@ -12,7 +13,8 @@ import common
 
 def constant_policy(logits: list[list[float]]) -> common.StackedMLP:
     """Policies whose logits are the same in every state: run r's are ``logits[r]``."""
-    policy = common.policy_network(4, 2, 8, [torch.Generator().manual_seed(r) for r in range(len(logits))])
+    init = [torch.Generator().manual_seed(r) for r in range(len(logits))]
+    policy = common.policy_network(4, Discrete(2), 8, init)
     with torch.no_grad():
         for w in policy.weights:
             w.zero_()

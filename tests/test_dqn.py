@@ -142,8 +142,8 @@ def test_epsilon_decays_linearly_then_stays():
 def test_the_td_target_carries_no_gradient(with_target_network):
     """The loss's gradient equals that of a hand-built loss whose target is a constant, and the
     target network gets no gradient (its own copy, or Q_theta's without a target network)."""
-    q = common.policy_network(4, 2, 16, [torch.Generator().manual_seed(0)])
-    target = common.policy_network(4, 2, 16, [torch.Generator().manual_seed(1)]) if with_target_network \
+    q = common.q_network(4, 2, 16, [torch.Generator().manual_seed(0)])
+    target = common.q_network(4, 2, 16, [torch.Generator().manual_seed(1)]) if with_target_network \
         else q.copy()
     rng = np.random.default_rng(0)
     obs, next_obs = (torch.from_numpy(rng.normal(size=(1, 32, 4)).astype(np.float32)) for _ in range(2))

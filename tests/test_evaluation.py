@@ -104,7 +104,7 @@ def test_the_vector_env_plays_the_episodes_of_the_envs_one_by_one():
     seeds = [evaluation.episode_seeds(s, 3, 7) for s in (1, 2)]
     vector, single = evaluation.Evaluator("CartPole-v1"), evaluation.Evaluator("CartPole-v1")
     single._cartpole = False
-    results = [e.play(lambda obs: net.outputs_of(obs, np.arange(2)), seeds) for e in (vector, single)]
+    results = [e.play(evaluation.chooser(net, np.arange(2)), seeds) for e in (vector, single)]
     for a, b in zip(*results, strict=True):
         assert np.array_equal(a.returns, b.returns) and np.array_equal(a.lengths, b.lengths)
     assert results[0][0].returns.std() > 0  # the seeds give different episodes

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
+from gymnasium.spaces import Discrete
 
 import a2c
 import a2c_entropy
@@ -27,7 +28,7 @@ def make_episodes(lengths=(6,), terminated=False, seed=0, **flags) -> Episodes:
 
 def nets(runs=1, seed=0):
     init = [torch.Generator().manual_seed(seed + r) for r in range(runs)]
-    return policy_network(4, 2, 16, init), value_network(4, 16, init)
+    return policy_network(4, Discrete(2), 16, init), value_network(4, 16, init)
 
 
 def test_entropy_bonus_is_minus_beta_times_categorical_entropy():

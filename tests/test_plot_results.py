@@ -43,9 +43,9 @@ def test_steps_to_threshold_by_construction():
     # 50 episodes of 100, then 500s: episodes 45..144 hold six 100s, mean (6*100 + 94*500)/100 = 476
     returns = np.array([100.0] * 50 + [500.0] * 120)
     run = pr.RunData(None, np.cumsum(returns).astype(int), returns)
-    assert pr.steps_to_threshold(run) == 50 * 100 + 94 * 500
+    assert pr.steps_to_threshold(run, 475.0) == 50 * 100 + 94 * 500
     never = pr.RunData(None, np.cumsum(returns[:60]).astype(int), returns[:60])
-    assert pr.steps_to_threshold(never) == float("inf")
+    assert pr.steps_to_threshold(never, 475.0) == float("inf")
 
 
 def read_summary(out_dir):
@@ -64,7 +64,7 @@ def test_summary_and_figures_from_known_runs(tmp_path):
     assert float(summary["a2c"]["final_return_mean"]) == pytest.approx(200.0)
     assert float(summary["a2c"]["auc_mean"]) == pytest.approx(200.0)
     assert float(summary["reinforce"]["final_return_mean"]) == pytest.approx(50.0)
-    assert summary["a2c"]["runs"] == "2" and summary["a2c"]["runs_never_475"] == "2"
+    assert summary["a2c"]["runs"] == "2" and summary["a2c"]["runs_never_threshold"] == "2"
     for name in ("figure1_comparison", "figure3_reinforce", "figure5_a2c"):
         assert (out / f"{name}.png").stat().st_size > 1000 and (out / f"{name}.pdf").exists()
     assert "A2C" in (out / "summary.md").read_text()
@@ -140,7 +140,7 @@ def test_dqn_figures_and_the_best_variant(tmp_path):
     summary = read_summary(out)
     assert float(summary["dqn_replay_target"]["final_return_mean"]) == pytest.approx(300.0)
     grid = np.linspace(0, 6000, 10)
-    summaries = [pr.summarize(pr.load_algorithm(tmp_path / "CartPole-v1" / n), grid, 5)
+    summaries = [pr.summarize(pr.load_algorithm(tmp_path / "CartPole-v1" / n), grid, 5, 475.0)
                  for n in ("dqn_naive", "dqn_replay_target", "a2c")]
     assert pr.best_dqn(summaries) == "dqn_replay_target"
     assert pr.best_dqn(summaries[::2]) == "dqn_naive"

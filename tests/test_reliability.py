@@ -50,7 +50,7 @@ BAD_FLAGS = [
     (reinforce, ["--seed", "-1"], "--seed"),
     (a2c_entropy, ["--entropy-coef", "-0.1"], "--entropy-coef"),
     (actor_critic, ["--env-id", "NoSuchEnv-v0"], "--env-id"),
-    (actor_critic, ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
+    (dqn, ["--env-id", "Pendulum-v1"], "--env-id"),  # continuous actions
     (actor_critic, ["--env-id", "no_such_module:Env-v0"], "--env-id"),  # gym.make's module:id form
     (reinforce, ["--n-step", "3"], "--n-step"),  # REINFORCE has no critic
     (dqn, ["--exploration-fraction", "0"], "--exploration-fraction"),
@@ -145,7 +145,7 @@ def test_a_nan_in_one_run_fails_it_alone_and_the_others_go_on(tmp_path):
 
 
 def crashing_train(runs: engine.Runs) -> None:
-    policy = common.policy_network(runs.obs_dim, runs.n_actions, 8, runs.init_generators())
+    policy = common.policy_network(runs.obs_dim, runs.action_space, 8, runs.init_generators())
     runs.track(policy=policy)
     for episodes in runs.episodes(policy):
         if runs.episode[0] == 3:
@@ -217,7 +217,7 @@ def a_train(**fault):
     """A REINFORCE-like loop with one fault: no track(), a missing log, changed metrics, an early end."""
 
     def train(runs: engine.Runs) -> None:
-        policy = common.policy_network(runs.obs_dim, runs.n_actions, 8, runs.init_generators())
+        policy = common.policy_network(runs.obs_dim, runs.action_space, 8, runs.init_generators())
         if not fault.get("untracked"):
             runs.track(policy=policy)
         for episodes in runs.episodes(policy):

@@ -31,7 +31,7 @@ def lowest_after(runs: pr.AlgorithmRuns, steps: int = 400_000) -> np.ndarray:
 
 
 def never(runs: pr.AlgorithmRuns) -> int:
-    return sum(np.isinf(pr.steps_to_threshold(r)) for r in runs.runs)
+    return sum(np.isinf(pr.steps_to_threshold(r, 475.0)) for r in runs.runs)
 
 
 @pytest.mark.parametrize("sweep, name, main", [
@@ -66,7 +66,7 @@ CLAIMS = [  # (what the README says, whether the runs say it)
     ("every one of its runs reaches\na 100-episode mean of 475 (2 of the 5 A2C runs never do)",
      lambda: (never(method("dqn_replay_target")), never(method("a2c"))) == (0, 2)),
     ("at medians of 413k and 453k steps",
-     lambda: [round(float(np.median([pr.steps_to_threshold(r) for r in method(m).runs])) / 1000)
+     lambda: [round(float(np.median([pr.steps_to_threshold(r, 475.0) for r in method(m).runs])) / 1000)
               for m in ("dqn_replay", "dqn_replay_target")] == [413, 453]),
     ("3 of its\n  runs never reach 475", lambda: never(method("dqn_target")) == 3),
     ("the 50-episode mean of 19 of the 20 DQN runs falls below 10",
