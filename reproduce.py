@@ -133,6 +133,8 @@ def build_parser() -> cli.ArgumentParser:
     parser.add_argument("--beyond-cartpole", action="store_true",
                         help="then run and draw the policy-gradient methods on "
                              f"{' and '.join(BEYOND_CARTPOLE)} (--seeds seeds each)")
+    parser.add_argument("--skip-main", action="store_true",
+                        help="leave out the main experiment (with --ablations or --beyond-cartpole)")
     parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
                         help="end with a verdict on each method against the runs in DIR (compare.py) "
                              "(default: this project's results/, unless --results-dir is results/ itself)")
@@ -156,11 +158,11 @@ def main() -> None:
     in_repo = args.results_dir.resolve() == root / "results"
     readme = ["--readme", str(root / "README.md")] if in_repo else []
     started, clock = runfiles.now(), time.monotonic()
-    status = workers.launch(jobs, args, parser)
-    if status == 0 and any(trained_since(job, started) for job in jobs):  # a rerun that skipped them all
+    status = 0 if args.skip_main else workers.launch(jobs, args, parser)
+    if status == 0 and not args.skip_main and any(trained_since(job, started) for job in jobs):
         report_time("reproduce-time", timing(jobs, started, time.monotonic() - clock, args.workers), in_repo)
         status = plot_results.main(["--results-dir", str(args.results_dir), *readme])
-    if status == 0:
+    if status == 0 and not args.skip_main:
         status = agent_videos(args.results_dir, args.seed)
     if status == 0 and args.ablations:
         started, clock = runfiles.now(), time.monotonic()
@@ -231,7 +233,7 @@ def report_time(block: str, line: str, in_repo: bool) -> None:
 
 def verdicts(args, against: Path) -> int:
     """Print compare.py's table for the main experiment, and for each ablation sweep run here."""
-    folders = [("the main experiment", args.results_dir, against)]
+    folders = [] if args.skip_main else [("the main experiment", args.results_dir, against)]
     if args.ablations:
         folders += [(f"the sweep {name}", args.results_dir / "sweeps" / name, against / "sweeps" / name)
                     for name in (ablation_name(script, grid) for script, grid in ABLATIONS)]

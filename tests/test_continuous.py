@@ -110,8 +110,9 @@ def test_each_policy_gradient_script_runs_on(tmp_path, script, env_id):
         assert int(read_rows(folder / f"seed_{seed}.csv")[-1]["env_steps"]) >= 600
 
 
-@pytest.mark.parametrize("env_id", ["MountainCar-v0", "MountainCarContinuous-v0"])
-def test_a2c_with_entropy_runs_on_the_mountain_cars_from_the_command_line(tmp_path, env_id):
+@pytest.mark.parametrize("env_id", ["MountainCar-v0", "MountainCarContinuous-v0", "LunarLander-v3",
+                                    "LunarLanderContinuous-v3"])
+def test_a2c_with_entropy_runs_on_the_other_supported_environments_from_the_command_line(tmp_path, env_id):
     done = run_script("a2c_entropy.py", "--env-id", env_id, "--runs", "1", "--total-steps", "1000",
                       "--hidden-size", "16", "--quiet", "--final-eval-episodes", "1",
                       "--results-dir", str(tmp_path))

@@ -31,7 +31,7 @@ def test_verdicts_compare_the_main_experiment_with_the_committed_runs(tmp_path, 
     for seed, final in zip((42, 43), (300, 320), strict=True):
         write_run(tmp_path / "committed", "a2c", seed, [20.0] * 150 + [float(final)] * 100, total_steps=1)
     shutil.copytree(tmp_path / "committed", tmp_path / "reproduced")
-    args = SimpleNamespace(results_dir=tmp_path / "reproduced", ablations=False)
+    args = SimpleNamespace(results_dir=tmp_path / "reproduced", ablations=False, skip_main=False)
     assert reproduce.verdicts(args, tmp_path / "committed") == 0
     out = capsys.readouterr().out
     assert "| A2C | 2 / 2 | identical |" in out and "| identical |" in out
