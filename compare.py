@@ -5,7 +5,8 @@ final returns agree?
     python reproduce.py --results-dir reproduced    # ends with this table (--compare results)
 
 For each method folder found in both: "identical" when every committed run has a reproduced run of
-the same seed with the same rows (but for wall_seconds); otherwise the final returns (each run's
+the same seed with the same rows (but for wall_seconds; a reproduction of some of the committed
+seeds is compared with those alone); otherwise the final returns (each run's
 mean over its last 100 episodes) of the two sets of runs, with 95% bootstrap intervals, and Welch's
 two-sample t-test of equal means: "agrees" when it does not reject them at the 5% level, "differs"
 when it does. With the report's 5 runs a side, the test detects reliably only large differences:
@@ -71,7 +72,13 @@ def detectable_difference(n: int, alpha: float = ALPHA, power: float = POWER) ->
 
 
 def compare_method(reproduced: pr.AlgorithmRuns, committed: pr.AlgorithmRuns) -> Verdict:
+    """The verdict on one method. A reproduction of some of the committed seeds (the report's 5 of
+    the committed 20) is compared with those seeds only."""
     mine = {r.path.name.split(".")[0]: r for r in reproduced.runs}
+    theirs = {r.path.name.split(".")[0]: r for r in committed.runs}
+    if mine and mine.keys() <= theirs.keys():
+        committed = pr.AlgorithmRuns(committed.name, [theirs[s] for s in theirs if s in mine],
+                                     committed.incomplete)
     identical = bool(committed.runs) and all(
         r.path.name.split(".")[0] in mine and rows(mine[r.path.name.split(".")[0]].path) == rows(r.path)
         for r in committed.runs)

@@ -25,6 +25,18 @@ def test_identical_runs_are_identical(tmp_path):
     assert v.identical and v.verdict == "identical" and v.p_value == 1.0 and v.runs == (5, 5)
 
 
+def test_a_reproduction_of_the_first_seeds_is_compared_with_those_seeds(tmp_path):
+    """The report's 5 seeds against 8 committed ones: identical to the first 5; other rows for
+    them are tested against those 5 alone."""
+    runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305, 100, 110, 120], seeds=range(42, 50))
+    runs(tmp_path / "reproduced", "a2c", [300, 320, 310, 290, 305])
+    (v,) = compare.compare(tmp_path / "reproduced", tmp_path / "committed", "CartPole-v1")
+    assert v.identical and v.runs == (5, 5)
+    runs(tmp_path / "other", "a2c", [305, 298, 315, 311, 296], noise_seed=1)
+    (v,) = compare.compare(tmp_path / "other", tmp_path / "committed", "CartPole-v1")
+    assert v.verdict == "agrees" and v.committed[0] == np.mean([300, 320, 310, 290, 305])
+
+
 def test_other_rows_from_the_same_distribution_agree(tmp_path):
     runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305], noise_seed=0)
     runs(tmp_path / "reproduced", "a2c", [305, 298, 315, 311, 296], noise_seed=1)
