@@ -387,7 +387,7 @@ def style(ax, title: str, ylabel: str = "episode return") -> None:
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="best")
 
 
 def fmt_ci(values: tuple[float, float, float], digits: int = 1) -> str:

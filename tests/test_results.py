@@ -21,6 +21,36 @@ def method(name: str) -> pr.AlgorithmRuns:
 
 
 @cache
+def beyond(env_id: str, name: str) -> pr.AlgorithmRuns:
+    return pr.load_algorithm(RESULTS / env_id / name)
+
+
+def acrobot(name: str) -> pr.AlgorithmRuns:
+    return beyond("Acrobot-v1", name)
+
+
+def pendulum(name: str) -> pr.AlgorithmRuns:
+    return beyond("Pendulum-v1", name)
+
+
+def env_claims(env_id: str) -> dict[str, str]:
+    """The committed claims.csv of an environment beyond CartPole: claim -> reading."""
+    import csv
+
+    with (RESULTS / env_id / "figures" / "claims.csv").open() as f:
+        return {row["claim"]: row["reading"] for row in csv.DictReader(f)}
+
+
+def evaluations(runs: pr.AlgorithmRuns) -> np.ndarray:
+    """Each run's final evaluation: the mean return of its 100 greedy episodes."""
+    return np.array([r.final_evaluation for r in runs.runs])
+
+
+def first_episodes(runs: pr.AlgorithmRuns, n: int = 50) -> np.ndarray:
+    return np.array([r.returns[:n].mean() for r in runs.runs])
+
+
+@cache
 def setting(sweep: str, name: str) -> pr.AlgorithmRuns:
     return pr.load_algorithm(RESULTS / "sweeps" / sweep / "CartPole-v1" / name)
 
@@ -30,8 +60,9 @@ def lowest_after(runs: pr.AlgorithmRuns, steps: int = 400_000) -> np.ndarray:
     return np.array([pr.smooth(r.returns, 50)[r.env_steps > steps].min() for r in runs.runs])
 
 
-def never(runs: pr.AlgorithmRuns) -> int:
-    return sum(np.isinf(pr.steps_to_threshold(r, 475.0)) for r in runs.runs)
+def never(runs: pr.AlgorithmRuns, threshold: float = 475.0) -> int:
+    """Runs whose 100-episode mean never reaches ``threshold``."""
+    return sum(np.isinf(pr.steps_to_threshold(r, threshold)) for r in runs.runs)
 
 
 @pytest.mark.parametrize("sweep, name, main", [
@@ -52,41 +83,118 @@ def finals(runs):
     return pr.final_returns(runs)
 
 
+def iqm(name: str) -> float:
+    import reliable_statistics
+
+    return reliable_statistics.aggregates({name: finals(method(name))}, reps=10)[name].iqm[0]
+
+
+DQN_CLAIM = pr.CLAIMS[3][2]
+
+
+def held(runs: pr.AlgorithmRuns) -> int:
+    """Runs whose final return (the mean of their last 100 episodes) is 500."""
+    return int((np.round(finals(runs), 1) >= 500).sum())
+
+
+@cache
+def claims() -> dict[tuple[str, str], tuple[float, float, float, str]]:
+    """The committed claims.csv: (claim, runs of X) -> P(X > Y), its CI, and the reading."""
+    import csv
+
+    with (RESULTS / "CartPole-v1" / "figures" / "claims.csv").open() as f:
+        return {(row["claim"], row["runs_x"]): (float(row["p_x_better"]), float(row["ci_low"]),
+                                                 float(row["ci_high"]), row["reading"])
+                for row in csv.DictReader(f)}
+
+
+def reading(claim: str, seeds: int) -> str:
+    return claims()[(claim, str(seeds))][3]
+
+
+def median_steps(name: str) -> float:
+    return float(np.median([pr.steps_to_threshold(r, 475.0) for r in method(name).runs]))
+
+
+def auc(name: str) -> float:
+    grid = np.linspace(0, 1_000_000, 500)
+    return float(np.mean([pr.on_grid(r, grid, 50).mean() for r in method(name).runs]))
+
+
 CLAIMS = [  # (what the README says, whether the runs say it)
-    ("4 of its 5 runs hold 500 over their last 100\n  episodes, the fifth ends at 349",
-     lambda: sorted(np.round(finals(method("a2c_entropy")), 1).tolist()) == [348.8, 500, 500, 500, 500]),
-    ("3 of its\n  runs end above 440 and 2 below 90",
-     lambda: (sum(finals(method("a2c")) > 440), sum(finals(method("a2c")) < 90)) == (3, 2)),
-    ("every A2C run's 50-episode mean falls below 45", lambda: all(lowest_after(method("a2c")) < 45)),
-    ("4 of the 5\n  AC runs (below 75)", lambda: sum(lowest_after(method("actor_critic")) < 75) == 4),
-    ("4 of the 5 A2C-with-entropy runs (below 60)",
-     lambda: sum(lowest_after(method("a2c_entropy")) < 60) == 4),
-    ("every one of\n  its runs reaches 475", lambda: never(method("reinforce")) == 0),
-    ("stays above 320 in every run", lambda: all(lowest_after(method("reinforce")) > 320)),
-    ("every one of its runs reaches\na 100-episode mean of 475 (2 of the 5 A2C runs never do)",
-     lambda: (never(method("dqn_replay_target")), never(method("a2c"))) == (0, 2)),
-    ("at medians of 413k and 453k steps",
-     lambda: [round(float(np.median([pr.steps_to_threshold(r, 475.0) for r in method(m).runs])) / 1000)
-              for m in ("dqn_replay", "dqn_replay_target")] == [413, 453]),
-    ("3 of its\n  runs never reach 475", lambda: never(method("dqn_target")) == 3),
-    ("the 50-episode mean of 19 of the 20 DQN runs falls below 10",
-     lambda: sum((lowest_after(method(m)) < 10).sum() for m in pr.DQN_VARIANTS) == 19),
-    ("no A2C run with n >= 5 falls below a 50-episode mean of 100",
-     lambda: all(lowest_after(setting("a2c-n_step", f"n_step={n}")).min() >= 100 for n in (5, 10, 20))),
-    ("with n = 1 every run falls below 45",
-     lambda: all(lowest_after(setting("a2c-n_step", "n_step=1")) < 45)),
-    ("no run falls below 95 after 0.4M steps",
-     lambda: all(lowest_after(setting("actor_critic-n_step", f"n_step={n}")).min() >= 95 for n in (10, 20))),
-    ("for A2C, 4 of its 5 runs end below 90",
-     lambda: sum(finals(setting("a2c-n_step", "n_step=2")) < 90) == 4),
-    ("0.01, 0.05 and 0.1 have 4, 3 and 3 runs ending at 500 (the others between 338\n  and 500)",
-     lambda: [sum(np.round(finals(setting("a2c_entropy-entropy_coef", f"entropy_coef={b}")), 1) == 500)
-              for b in ("0.01", "0.05", "0.1")] == [4, 3, 3]
-     and min(finals(setting("a2c_entropy-entropy_coef", f"entropy_coef={b}")).min()
-             for b in ("0.01", "0.05", "0.1")) > 338),
-    ("Every beta has runs whose 50-episode mean falls below 40",
-     lambda: all(lowest_after(setting("a2c_entropy-entropy_coef", f"entropy_coef={b}")).min() < 40
-                 for b in ("0", "0.001", "0.01", "0.05", "0.1"))),
+    ("*No ordering of the report's is supported, at 5 seeds or at 20.* A2C with entropy > A2C and "
+     "A2C > AC\n  are not shown",
+     lambda: all(reading(c, n) == "not shown" for c in ("A2C with entropy > A2C", "A2C > AC")
+                 for n in (5, 20))),
+    ("*AC > REINFORCE is contradicted*, at 5 seeds and at 20",
+     lambda: reading("AC > REINFORCE", 5) == reading("AC > REINFORCE", 20) == "contradicted"),
+    ("every one of its 20 runs reaches a 100-episode mean of\n  475",
+     lambda: len(method("reinforce").runs) == 20 and never(method("reinforce")) == 0),
+    ("after 0.4M steps its 50-episode mean never falls below 100 in any run",
+     lambda: all(lowest_after(method("reinforce")) >= 100)),
+    ("its median number of steps to a 100-episode mean of 475 is\n  larger than REINFORCE's, and its "
+     "area under the curve is below REINFORCE's",
+     lambda: median_steps("a2c_entropy") > median_steps("reinforce")
+     and auc("a2c_entropy") < auc("reinforce")),
+    ("falls below 100 at some point in 19 of the 20 A2C runs, 19 of the 20 A2C-with-entropy\n  runs "
+     "and 10 of the 20 AC runs",
+     lambda: [int((lowest_after(method(m)) < 100).sum()) for m in ("a2c", "a2c_entropy", "actor_critic")]
+     == [19, 19, 10]),
+    ("(8 of its 20 runs hold 500 over their last\n  100 episodes, against 5 of A2C's)",
+     lambda: (held(method("a2c_entropy")), held(method("a2c"))) == (8, 5)),
+    ("(6 of its 20 runs never reach 475)", lambda: never(method("a2c_entropy")) == 6),
+    ("4 of the 5 A2C-with-entropy runs hold 500 over their\n  last 100 episodes, but over 20 seeds 8 do",
+     lambda: held(pr.first_seeds(method("a2c_entropy"), 5)) == 4 and held(method("a2c_entropy")) == 8),
+    ("IQM lies far above its mean (the summary)",
+     lambda: iqm("a2c_entropy") > finals(method("a2c_entropy")).mean() + 50),
+    # DQN
+    ("it is the best DQN variant at 20 seeds, and its\n"
+     "probability of improvement over A2C lies above 0.5",
+     lambda: claims()[(DQN_CLAIM, "20")][1] > 0.5 and "DQN + replay + target network is better"
+     in reading(DQN_CLAIM, 20)),
+    ("Every one of its 20 runs reaches a 100-episode mean of 475, while 11 of the 20 A2C\nruns never do",
+     lambda: (never(method("dqn_replay_target")), never(method("a2c"))) == (0, 11)),
+    ("its area under the curve is the largest of all eight methods but REINFORCE's",
+     lambda: sorted(pr.ALGORITHMS, key=auc)[-2:] == ["dqn_replay_target", "reinforce"]),
+    ("The two variants with replay have the two largest areas of the\n  four and reach 475 in every run; "
+     "the two without have the two smallest areas, and some of their\n  runs never reach 475",
+     lambda: sorted(pr.DQN_VARIANTS, key=auc)[2:] == ["dqn_replay", "dqn_replay_target"]
+     and never(method("dqn_replay")) == never(method("dqn_replay_target")) == 0
+     and never(method("dqn_naive")) > 0 and never(method("dqn_target")) > 0),
+    ("Without replay it ends lowest of the four",
+     lambda: min(pr.DQN_VARIANTS, key=lambda m: finals(method(m)).mean()) == "dqn_target"),
+    ("DQN + replay + target network ends highest of the four, and after 0.4M steps the\n  50-episode mean "
+     "falls below 100 in 13 of its 20 runs, against all 20 runs of DQN + replay",
+     lambda: max(pr.DQN_VARIANTS, key=lambda m: finals(method(m)).mean()) == "dqn_replay_target"
+     and [int((lowest_after(method(m)) < 100).sum()) for m in ("dqn_replay_target", "dqn_replay")]
+     == [13, 20]),
+    ("the 50-episode mean of 62 of the 80 DQN runs falls below 10",
+     lambda: sum(int((lowest_after(method(m)) < 10).sum()) for m in pr.DQN_VARIANTS) == 62),
+    # beyond CartPole
+    ("each of their 5 runs reaches\ngymnasium's threshold of -100, and their greedy final evaluations are "
+     "close to their final training\nreturns",
+     lambda: all(len(acrobot(m).runs) == 5 and never(acrobot(m), -100.0) == 0
+                 and abs(evaluations(acrobot(m)).mean() - finals(acrobot(m)).mean()) < 5
+                 for m in ("a2c", "a2c_entropy"))),
+    ("3 of the 5 runs of each never reach -100, and 2 of\nthe 5 of each still score -500 over their last "
+     "100 episodes",
+     lambda: all(never(acrobot(m), -100.0) == 3 and int((finals(acrobot(m)) == -500).sum()) == 2
+                 for m in ("reinforce", "actor_critic"))),
+    ("The 5-seed claims table cannot order the four",
+     lambda: set(env_claims("Acrobot-v1").values()) == {"not shown"}),
+    ("their best runs end above -260, their worst below -1400",
+     lambda: all(finals(pendulum(m)).max() > -260 and finals(pendulum(m)).min() < -1400
+                 for m in ("a2c", "a2c_entropy"))),
+    ("every one of their runs ends below -1150, while\ntheir first 10 episodes scored between -1400 and "
+     "-1290 on average",
+     lambda: all(finals(pendulum(m)).max() < -1150 and -1400 < first_episodes(pendulum(m), 10).min()
+                 and first_episodes(pendulum(m), 10).max() < -1290
+                 for m in ("reinforce", "actor_critic"))),
+    ("only A2C > AC is supported, and only\nthat one (at 5 seeds)",
+     lambda: [c for c, r in env_claims("Pendulum-v1").items() if r == "supported"] == ["A2C > AC"]),
+    ("Its greedy final evaluation (the summary) is higher than its training\n  return",
+     lambda: all(np.mean([r.final_evaluation for r in method(m).runs]) > finals(method(m)).mean()
+                 for m in pr.DQN_VARIANTS)),
 ]
 
 

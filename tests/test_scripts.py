@@ -3,7 +3,7 @@ trains in (alone, among other seeds, with any --workers), and learning."""
 
 import numpy as np
 import pytest
-from helpers import read_json, read_rows, run_in_process, without_wall_time
+from helpers import ROOT, read_json, read_rows, run_in_process, without_wall_time
 
 import a2c
 import a2c_entropy
@@ -72,3 +72,24 @@ def test_a2c_entropy_learns_clearly_above_random(tmp_path):
     returns = [float(r["return"]) for r in read_rows(tmp_path / "CartPole-v1/a2c_entropy/seed_42.csv")]
     assert np.mean(returns[-20:]) > 44
     assert np.mean(returns[-20:]) > 2 * np.mean(returns[:20])
+
+
+def test_the_readmes_list_of_flags_gives_the_parsers_defaults():
+    """Each ``--flag`` (value...) of the README's flags paragraph is that flag's default in a2c.py
+    (DQN's learning rate in dqn.py): the numbers there are checked, not typed."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    start = readme.index("Flags (all scripts where they apply)")
+    paragraph = readme[start:readme.index("\n\n", start)]
+    paragraph = " ".join(paragraph.split())
+    defaults = {a.option_strings[0]: a.default for a in a2c.parser()._actions if a.option_strings}
+    defaults["--entropy-coef"] = 0.01
+    checked = 0
+    for flag, value in re.findall(r"`(--[a-z-]+)` \(([^;)`]+)", paragraph):
+        value = value.split(" seconds")[0].replace(",", "").replace("0: off", "0")
+        if flag in defaults and value.strip().lstrip("-").replace(".", "").replace("e", "").isdigit():
+            assert float(value) == float(defaults[flag]), (flag, value, defaults[flag])
+            checked += 1
+    assert checked >= 12, checked
+    assert "DQN 2.5e-4" in paragraph and {a.dest: a.default for a in dqn.parser()._actions}["lr"] == 2.5e-4
