@@ -110,14 +110,21 @@ def test_each_policy_gradient_script_runs_on(tmp_path, script, env_id):
         assert int(read_rows(folder / f"seed_{seed}.csv")[-1]["env_steps"]) >= 600
 
 
-@pytest.mark.parametrize("env_id", ["MountainCar-v0", "MountainCarContinuous-v0", "LunarLander-v3",
-                                    "LunarLanderContinuous-v3"])
-def test_a2c_with_entropy_runs_on_the_other_supported_environments_from_the_command_line(tmp_path, env_id):
-    done = run_script("a2c_entropy.py", "--env-id", env_id, "--runs", "1", "--total-steps", "1000",
-                      "--hidden-size", "16", "--quiet", "--final-eval-episodes", "1",
+@pytest.mark.parametrize("env_id", ["MountainCar-v0", "MountainCarContinuous-v0", "LunarLander-v3"])
+def test_a2c_with_entropy_runs_on_the_other_supported_environments(tmp_path, env_id):
+    assert run_in_process(a2c_entropy, "--env-id", env_id, "--runs", "1", "--total-steps", "1000",
+                          "--hidden-size", "16", "--quiet", "--final-eval-episodes", "1",
+                          "--results-dir", str(tmp_path)) == 0
+    assert read_json(tmp_path / env_id / "a2c_entropy" / "seed_42.json")["status"] == "completed"
+
+
+def test_a2c_with_entropy_runs_on_lunarlandercontinuous_from_the_command_line(tmp_path):
+    done = run_script("a2c_entropy.py", "--env-id", "LunarLanderContinuous-v3", "--runs", "1",
+                      "--total-steps", "1000", "--hidden-size", "16", "--quiet", "--final-eval-episodes", "1",
                       "--results-dir", str(tmp_path))
     assert done.returncode == 0, done.stderr
-    assert read_json(tmp_path / env_id / "a2c_entropy" / "seed_42.json")["status"] == "completed"
+    info = read_json(tmp_path / "LunarLanderContinuous-v3" / "a2c_entropy" / "seed_42.json")
+    assert info["status"] == "completed" and info["final_evaluation"]["episodes"] == 1
 
 
 def test_a_gaussian_model_reloads_and_repeats_its_final_evaluation(tmp_path, capsys):

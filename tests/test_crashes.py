@@ -89,7 +89,7 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, 
     assert rows_of(folder) == uninterrupted(script)
 
 
-@pytest.mark.parametrize("script", KILLABLE)
+@pytest.mark.parametrize("script", ["a2c", "dqn"])  # M = 3 stops at a group's end: the SIGINT test
 def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, script, uninterrupted):
     script_file, _, name, steps = KILLABLE[script]
     flags = [*steps, *BATCH, "--checkpoint-every", "0.05"]

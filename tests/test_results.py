@@ -55,6 +55,25 @@ def setting(sweep: str, name: str) -> pr.AlgorithmRuns:
     return pr.load_algorithm(RESULTS / "sweeps" / sweep / "CartPole-v1" / name)
 
 
+def n_step(name: str, n: int) -> pr.AlgorithmRuns:
+    return setting(f"{name}-n_step", f"n_step={n}")
+
+
+def sweep_setting(sweep: str, value) -> pr.AlgorithmRuns:
+    flag = sweep.split("-", 1)[1]
+    return setting(sweep, f"{flag}={value}")
+
+
+def sweep_final(sweep: str, value) -> float:
+    """The mean final return of one setting of a sweep."""
+    return float(finals(sweep_setting(sweep, value)).mean())
+
+
+def sweep_auc(sweep: str, value) -> float:
+    grid = np.linspace(0, 1_000_000, 500)
+    return float(np.mean([pr.on_grid(r, grid, 50).mean() for r in sweep_setting(sweep, value).runs]))
+
+
 def lowest_after(runs: pr.AlgorithmRuns, steps: int = 400_000) -> np.ndarray:
     """Each run's lowest 50-episode mean return after ``steps`` environment steps."""
     return np.array([pr.smooth(r.returns, 50)[r.env_steps > steps].min() for r in runs.runs])
@@ -70,10 +89,11 @@ def never(runs: pr.AlgorithmRuns, threshold: float = 475.0) -> int:
     ("a2c-n_step", "n_step=1", "a2c"),
     ("a2c_entropy-entropy_coef", "entropy_coef=0.01", "a2c_entropy"),
     ("a2c_entropy-entropy_coef", "entropy_coef=0", "a2c"),
+    ("a2c_entropy-episodes_per_update", "episodes_per_update=1", "a2c_entropy"),
 ])
 def test_a_sweep_setting_equals_the_main_experiments_runs_row_for_row(sweep, name, main):
-    """They trained in other batches (12-13 mixed settings against 5 seeds of one method)."""
-    for seed in range(42, 47):
+    """They trained in other batches (mixed settings, against the 20 seeds of one method)."""
+    for seed in range(42, 52):
         mine = RESULTS / "sweeps" / sweep / "CartPole-v1" / name / f"seed_{seed}.csv.gz"
         theirs = RESULTS / "CartPole-v1" / main / f"seed_{seed}.csv.gz"
         assert compare.rows(mine)[1:] == compare.rows(theirs)[1:]
@@ -90,6 +110,8 @@ def iqm(name: str) -> float:
 
 
 DQN_CLAIM = pr.CLAIMS[3][2]
+ENTROPY, EPISODES = "a2c_entropy-entropy_coef", "a2c_entropy-episodes_per_update"  # sweeps
+HIGH_BETAS = ("0.01", "0.05", "0.1")
 
 
 def held(runs: pr.AlgorithmRuns) -> int:
@@ -192,6 +214,56 @@ CLAIMS = [  # (what the README says, whether the runs say it)
                  for m in ("reinforce", "actor_critic"))),
     ("only A2C > AC is supported, and only\nthat one (at 5 seeds)",
      lambda: [c for c, r in env_claims("Pendulum-v1").items() if r == "supported"] == ["A2C > AC"]),
+    # ablations
+    ("With n >= 5 A2C ends far higher than\n  with n = 1 (see the table), its area rises with n from 5 to "
+     "20, and with n = 20 all ten runs reach\n  475",
+     lambda: all(sweep_final("a2c-n_step", n) > sweep_final("a2c-n_step", 1) + 80 for n in (5, 10, 20))
+     and sweep_auc("a2c-n_step", 5) < sweep_auc("a2c-n_step", 10) < sweep_auc("a2c-n_step", 20)
+     and never(n_step("a2c", 20)) == 0 and len(n_step("a2c", 20).runs) == 10),
+    ("no A2C run with n >= 5 falls below a 50-episode mean of 100, while with\n  n = 1 all ten do",
+     lambda: all(lowest_after(n_step("a2c", n)).min() >= 100 for n in (5, 10, 20))
+     and all(lowest_after(n_step("a2c", 1)) < 100)),
+    ("Its area rises with n from\n  n = 2 to n = 20, and after 0.4M steps its 50-episode mean falls below "
+     "100 in 7 of its 10 runs with\n  n = 1 and in none with n = 20; but with n = 5 it ends below n = 1, and "
+     "at every n but 2 it ends\n  below A2C at the same n",
+     lambda: [sweep_auc("actor_critic-n_step", n) for n in (2, 5, 10, 20)]
+     == sorted(sweep_auc("actor_critic-n_step", n) for n in (2, 5, 10, 20))
+     and int((lowest_after(n_step("actor_critic", 1)) < 100).sum()) == 7
+     and int((lowest_after(n_step("actor_critic", 20)) < 100).sum()) == 0
+     and sweep_final("actor_critic-n_step", 5) < sweep_final("actor_critic-n_step", 1)
+     and all(sweep_final("actor_critic-n_step", n) < sweep_final("a2c-n_step", n) for n in (1, 5, 10, 20))),
+    ("*n = 2 is worse than n = 1 for both* (for A2C, none of its 10 runs reaches 475)",
+     lambda: all(sweep_final(f"{m}-n_step", 2) < sweep_final(f"{m}-n_step", 1)
+                 for m in ("a2c", "actor_critic"))
+     and never(n_step("a2c", 2)) == 10),
+    ("at least half of the runs of each hold 500 over their last 100 episodes;\n  beta = 0 (which is A2C, "
+     "row for row) and 0.001 end lower",
+     lambda: all(held(sweep_setting(ENTROPY, b)) >= 5 for b in HIGH_BETAS)
+     and max(sweep_final(ENTROPY, b) for b in ("0", "0.001"))
+     < min(sweep_final(ENTROPY, b) for b in HIGH_BETAS)),
+    ("the 50-episode mean falls below 100 in at least 9 of the 10 runs of every\n  beta",
+     lambda: all(int((lowest_after(sweep_setting(ENTROPY, b)) < 100).sum()) >= 9
+                 for b in ("0", "0.001", *HIGH_BETAS))),
+    ("0.05 and 0.1 end no\n  higher, and none of the three is better by area by more than a few points",
+     lambda: all(sweep_final(ENTROPY, b) <= sweep_final(ENTROPY, "0.01") for b in ("0.05", "0.1"))
+     and np.ptp([sweep_auc(ENTROPY, b) for b in HIGH_BETAS]) < 6),
+    ("With M = 4 or 16 episodes\n  per update, A2C with entropy ends far below M = 1, most of its runs never "
+     "reach 475, and after 0.4M\n  steps the 50-episode mean still falls below 100 in 8 of the 10 runs with "
+     "M = 4 and in all 10 with\n  M = 16",
+     lambda: all(sweep_final(EPISODES, m) < sweep_final(EPISODES, 1) - 150
+                 and never(sweep_setting(EPISODES, m)) > 5 for m in (4, 16))
+     and [int((lowest_after(sweep_setting(EPISODES, m)) < 100).sum()) for m in (4, 16)] == [8, 10]),
+    # the settings the README states beside the results
+    ("starts at -0.5 (sigma = 0.61)",
+     lambda: __import__("common").LOG_STD_INIT == -0.5 and round(float(np.exp(-0.5)), 2) == 0.61),
+    ("*Acrobot-v1, 300k steps, `--lr 0.002 --n-step 5`.*",
+     lambda: __import__("reproduce").BEYOND_CARTPOLE["Acrobot-v1"]
+     == (300_000, {"--lr": "0.002", "--n-step": "5"})),
+    ("*Pendulum-v1, 2M steps, `--gamma 0.9 --lr 0.003 --n-step 20`.*",
+     lambda: __import__("reproduce").BEYOND_CARTPOLE["Pendulum-v1"]
+     == (2_000_000, {"--gamma": "0.9", "--lr": "0.003", "--n-step": "20"})),
+    ("`box2d==2.3.10` in\n  `requirements.txt`",
+     lambda: "box2d==2.3.10" in (ROOT / "requirements.txt").read_text()),
     ("Its greedy final evaluation (the summary) is higher than its training\n  return",
      lambda: all(np.mean([r.final_evaluation for r in method(m).runs]) > finals(method(m)).mean()
                  for m in pr.DQN_VARIANTS)),
