@@ -173,12 +173,13 @@ def check_env_id(parser: ArgumentParser, env_id: str) -> None:
 def unsupported_spaces(obs_space, act_space, continuous_actions: bool) -> str | None:
     """Why a script cannot run on these observation and action spaces (None: it can)."""
     import gymnasium as gym
+    import numpy as np
 
     if isinstance(act_space, gym.spaces.Box):
         if not continuous_actions:
             return (f"continuous actions {act_space}; this script needs Discrete actions (the "
                     "policy-gradient scripts take Box ones)")
-        if len(act_space.shape) != 1 or not (np_all_finite(act_space.low) and np_all_finite(act_space.high)):
+        if len(act_space.shape) != 1 or not np.isfinite([act_space.low, act_space.high]).all():
             return f"actions {act_space}; a Box of actions must be 1-D, with finite bounds"
     elif not isinstance(act_space, gym.spaces.Discrete):
         kinds = "Discrete or Box" if continuous_actions else "Discrete"
@@ -188,12 +189,6 @@ def unsupported_spaces(obs_space, act_space, continuous_actions: bool) -> str | 
     if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
         return f"observations {obs_space}; only a flat (1-D) Box is supported"
     return None
-
-
-def np_all_finite(values) -> bool:
-    import numpy as np
-
-    return bool(np.all(np.isfinite(values)))
 
 
 def check_tensorboard(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

@@ -78,9 +78,10 @@ def actor(model: dict, initial: bool):
     net = kind.from_linear_states([state])
     if initial:
         init = [torch.Generator().manual_seed(model["seed"])]
-        sizes = net.mean.sizes if kind is common.GaussianPolicy else net.sizes
-        net = (common.GaussianPolicy(sizes[0], sizes[-1], sizes[1], init) if kind is common.GaussianPolicy
-               else common.StackedMLP(sizes, init))
+        if kind is common.GaussianPolicy:
+            sizes = net.mean.sizes
+            return common.GaussianPolicy(sizes[0], sizes[-1], sizes[1], init)
+        return common.StackedMLP(net.sizes, init)
     return net
 
 
@@ -98,10 +99,10 @@ def check_env(model: dict, path: Path, env_id: str | None) -> None:
     shape = env.observation_space.shape
     actions = env.action_space.shape[0] if box else getattr(env.action_space, "n", None)
     env.close()
-    layers = {k: v for k, v in model["networks"][model["actor"]].items() if k != "log_std"}
+    state = model["networks"][model["actor"]]
+    layers = {k: v for k, v in state.items() if k != "log_std"}
     inputs, outputs = layers["0.weight"].shape[1], layers[f"{len(layers) - 2}.weight"].shape[0]
-    gaussian = "log_std" in model["networks"][model["actor"]]
-    if shape != (inputs,) or actions != outputs or box != gaussian:
+    if shape != (inputs,) or actions != outputs or box != ("log_std" in state):
         raise BadInput(f"{path}: its networks do not fit {model['env_id']} "
                        f"(observations {shape}, actions {actions})")
 

@@ -717,7 +717,7 @@ def mixed_totals(runs: list[RunData]) -> str | None:
     by_total: dict[int | None, dict[str, list[str]]] = {}
     for run in runs:
         seeds = by_total.setdefault(run.total_steps, {}).setdefault(run.path.parent.name, [])
-        seeds.append(run.path.name.split(".")[0].removeprefix("seed_"))
+        seeds.append(str(seed_of(run)))
     if len(by_total) < 2:
         return None
     listed = "; ".join(f"--total-steps {total}: " + ", ".join(f"{folder} seed {' '.join(seeds)}"

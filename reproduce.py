@@ -165,14 +165,14 @@ def main() -> None:
     if status == 0 and not args.skip_main:
         status = agent_videos(args.results_dir, args.seed)
     if status == 0 and args.ablations:
-        started, clock = runfiles.now(), time.monotonic()
+        clock = time.monotonic()
         status = run_ablations(args, flags, readme)
         if status == 0:
             took = minutes(time.monotonic() - clock)
             report_time("ablations-time", f"{numerics.cpu_model()}, {args.workers} workers: the "
                         f"{len(ABLATIONS)} sweeps trained and were drawn in {took}.", in_repo)
     if status == 0 and args.beyond_cartpole:
-        started, clock = runfiles.now(), time.monotonic()
+        clock = time.monotonic()
         status = run_beyond_cartpole(args, parser, readme)
         if status == 0:
             report_time("beyond-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
