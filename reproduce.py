@@ -7,6 +7,7 @@ Figure 2 with their seeds, then the figures and the summary, and a verdict again
     python reproduce.py --seeds 20            # 10 x 20 runs, as committed (the first 5 seeds are kept)
     python reproduce.py --ablations           # and then the ablation sweeps
     python reproduce.py --beyond-cartpole     # and the policy-gradient methods on Acrobot and Pendulum
+    python reproduce.py --robot-arm --skip-main   # MuJoCo's arms: policy gradients against DQN's grid
     python reproduce.py --results-dir results --seeds 20 --ablations --force   # regenerate results/
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
@@ -26,6 +27,11 @@ and temperature rate.
 --beyond-cartpole runs the six policy-gradient scripts on Acrobot-v1 and Pendulum-v1 with the
 flags of BEYOND_CARTPOLE (docs/beyond-cartpole.md says why each; PPO keeps its own learning rate,
 KEEPS_ITS_OWN), and draws each environment's figures.
+
+--robot-arm runs the report's closing claim on MuJoCo's arms (ROBOT_ARM): the six policy-gradient
+scripts and DQN on a grid of --action-bins values a torque, at each script's defaults, 10 seeds on
+Reacher-v5 and 5 on Pusher-v5, 1M steps a run (docs/beyond-cartpole.md says why), then draws each
+arm's figures and claims.
 
 A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
 (python -m lab.analysis.compare): identical rows, or final returns that agree statistically, or that
@@ -88,11 +94,16 @@ BEYOND_CARTPOLE = {  # env: (steps per run, flags of the scripts that have them)
 # for 16 minibatch steps a batch, not the A2C scripts' for one update an episode
 KEEPS_ITS_OWN = {"ppo": ("--lr",)}
 POLICY_GRADIENT = [script for script, _ in EXPERIMENTS if script is not dqn]  # the methods of Figure 1
+ROBOT_ARM = {  # env: (steps per run, seeds, DQN's --action-bins); why: docs/beyond-cartpole.md
+    "Reacher-v5": (1_000_000, 10, 5),
+    "Pusher-v5": (1_000_000, 5, 3),
+}
 ROOT = Path(__file__).resolve().parent
 # the pages of the generated blocks, regenerated when --results-dir is the committed results/
 README, RESULTS_PAGE, BEYOND_PAGE = (ROOT / "README.md", ROOT / "docs" / "results.md",
                                      ROOT / "docs" / "beyond-cartpole.md")
-TIMING_PAGES = {"reproduce-time": README, "ablations-time": RESULTS_PAGE, "beyond-time": BEYOND_PAGE}
+TIMING_PAGES = {"reproduce-time": README, "ablations-time": RESULTS_PAGE, "beyond-time": BEYOND_PAGE,
+                "arm-time": BEYOND_PAGE}
 TIME_DOC_BLOCK = "reproduction-time"  # --time-doc's block: the main experiment of any reproduction
 
 
@@ -122,9 +133,10 @@ def ablation_plots(results_dir: Path) -> list[list[str]]:
 
 
 def beyond_cartpole_plot(results_dir: Path, env_id: str) -> list[str]:
-    """plot_results' arguments that draw the policy-gradient methods' runs on ``env_id``."""
-    return ["--results-dir", str(results_dir), "--env-id", env_id,
-            "--algorithms", *(s.__name__ for s in POLICY_GRADIENT)]
+    """plot_results' arguments that draw the policy-gradient methods' runs on ``env_id`` (and on an
+    arm, DQN's)."""
+    methods = [s.__name__ for s in POLICY_GRADIENT] + (["dqn_replay_target"] if env_id in ROBOT_ARM else [])
+    return ["--results-dir", str(results_dir), "--env-id", env_id, "--algorithms", *methods]
 
 
 def ablation_commands(args, run_flags: list[str]) -> list[list[str]]:
@@ -168,6 +180,23 @@ def beyond_cartpole_jobs(args) -> dict[str, list]:
     return jobs
 
 
+def robot_arm_jobs(args) -> dict[str, list]:
+    """The jobs of each arm of ROBOT_ARM: the policy-gradient scripts and DQN on its grid, each at
+    its defaults, with the arm's steps and seeds."""
+    jobs = {}
+    for env_id, (steps, seeds, bins) in ROBOT_ARM.items():
+        jobs[env_id] = []
+        for script in [*POLICY_GRADIENT, dqn]:
+            script_parser = script.parser()
+            grid = ["--action-bins", str(bins)] if script is dqn else []
+            script_args = script_parser.parse_args([
+                "--env-id", env_id, "--total-steps", str(steps), "--runs", str(seeds), "--seed",
+                str(args.seed), *running_flags(args), *grid])
+            jobs[env_id] += script_parser.jobs(script.train, script_args,
+                                               identity=Identity(script_parser.results_name(script_args)))
+    return jobs
+
+
 def run_beyond_cartpole(args, parser, readme: list[str], jobs: dict[str, list]) -> int:
     """Train the runs beyond CartPole, ``jobs`` (all environments behind one progress bar), then draw
     each environment's figures and summary."""
@@ -194,8 +223,13 @@ def build_parser() -> cli.ArgumentParser:
     parser.add_argument("--beyond-cartpole", action="store_true",
                         help="then run and draw the policy-gradient methods on "
                              f"{' and '.join(BEYOND_CARTPOLE)} (--seeds seeds each)")
+    parser.add_argument("--robot-arm", action="store_true",
+                        help="then run and draw the policy-gradient methods and DQN on MuJoCo's "
+                             f"{' and '.join(ROBOT_ARM)} (seeds: "
+                             f"{', '.join(f'{seeds} on {env}' for env, (_, seeds, _) in ROBOT_ARM.items())})")
     parser.add_argument("--skip-main", action="store_true",
-                        help="leave out the main experiment (with --ablations or --beyond-cartpole)")
+                        help="leave out the main experiment "
+                             "(with --ablations, --beyond-cartpole or --robot-arm)")
     parser.add_argument("--compare", type=Path, default=None, metavar="DIR",
                         help="end with a verdict on each method against the runs in DIR "
                              "(default: this project's results/, unless --results-dir is results/ itself)")
@@ -263,6 +297,14 @@ def main() -> None:
         if status == 0 and any(trained_since(job, clock) for env_jobs in beyond.values() for job in env_jobs):
             report_time("beyond-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
                         f"{' and '.join(BEYOND_CARTPOLE)} trained and were drawn in "
+                        f"{minutes(seconds_since(clock))}.", in_repo)
+    if status == 0 and args.robot_arm:
+        clock = now()
+        arms = robot_arm_jobs(args)
+        status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arms)
+        if status == 0 and any(trained_since(job, clock) for env_jobs in arms.values() for job in env_jobs):
+            report_time("arm-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
+                        f"{' and '.join(ROBOT_ARM)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)
     against = args.compare or (None if in_repo else COMMITTED)
     if status == 0 and against is not None:
