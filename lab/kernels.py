@@ -183,42 +183,32 @@ def linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, narrowing: bool) -
     return Linear.apply(x, w, b, narrowing)
 
 
-class _Exp(torch.autograd.Function):
+class _Elementwise(torch.autograd.Function):
+    """``y = f(x)`` by NumPy's float32 loop ``f``, with the gradient ``grad * slope(y)``."""
+
     @staticmethod
-    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.from_numpy(np.exp(_numpy(x)))
+    def forward(ctx, x: torch.Tensor, f, slope) -> torch.Tensor:
+        y = torch.from_numpy(f(_numpy(x)))
         ctx.save_for_backward(y)
+        ctx.slope = slope
         return y
 
     @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+    def backward(ctx, grad: torch.Tensor):
         (y,) = ctx.saved_tensors
-        return grad * y
+        return grad * ctx.slope(y), None, None
 
 
 def exp(x: torch.Tensor) -> torch.Tensor:
     """``torch.exp`` with the same gradient, computed by NumPy's float32 loop (torch's goes to
     MKL's VML, whose results depend on the CPU)."""
-    return _Exp.apply(x.contiguous())
-
-
-class _Tanh(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.from_numpy(np.tanh(_numpy(x)))
-        ctx.save_for_backward(y)
-        return y
-
-    @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
-        (y,) = ctx.saved_tensors
-        return grad * (1 - y * y)
+    return _Elementwise.apply(x.contiguous(), np.exp, lambda y: y)  # d exp(x) / dx = exp(x)
 
 
 def tanh(x: torch.Tensor) -> torch.Tensor:
     """``torch.tanh`` with the same gradient, computed by NumPy's float32 loop (torch's goes to
     MKL's VML, whose results depend on the CPU)."""
-    return _Tanh.apply(x.contiguous())
+    return _Elementwise.apply(x.contiguous(), np.tanh, lambda y: 1 - y * y)  # d tanh(x) / dx = 1 - y^2
 
 
 def orthogonal(rows: int, cols: int, gain: float, generator: torch.Generator) -> torch.Tensor:
