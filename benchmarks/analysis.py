@@ -24,6 +24,7 @@ import numpy as np
 
 import plot_results
 import reproduce
+from benchmarks.printed import Printed
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
@@ -101,9 +102,9 @@ def main() -> None:
     args = parser.parse_args()
     ours = {name: getattr(statistics, name) for name in STATISTICS}
     Rliable.probability_of_improvement(np.arange(5.0), np.arange(5.0), reps=10)  # loaded before the clock
-    lines = [f"{numerics.cpu_model()}, one process, the statistics by rliable's bootstrap (the statistic "
-             f"called once per resample) and then computed for all resamples at once, back to back:", ""]
-    print(lines[0])
+    printed = Printed(f"{numerics.cpu_model()}, one process, the statistics by rliable's bootstrap (the "
+                      "statistic called once per resample) and then computed for all resamples at once, back "
+                      "to back:", "")
     for name, arguments in commands().items():
         seconds, tables = {}, {}
         for way, functions in (("rliable", {n: getattr(Rliable, n) for n in STATISTICS}), ("at once", ours)):
@@ -112,14 +113,10 @@ def main() -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 seconds[way], tables[way] = timed(arguments, Path(tmp))
         assert tables["rliable"] == tables["at once"], f"{name}: the two ways' tables differ"
-        lines.append(f"- {name} ({len(arguments)} command{'s' if len(arguments) > 1 else ''}): "
-                     f"{seconds['rliable']:.1f} s by rliable's bootstrap, {seconds['at once']:.1f} s at "
-                     f"once: {seconds['rliable'] / seconds['at once']:.1f}x faster, the same tables")
-        print(lines[-1])
-    if args.doc is not None:
-        from lab.analysis.readme import replace_block
-
-        replace_block(args.doc, "analysis-cost", "\n".join(lines))
+        printed.add(f"- {name} ({len(arguments)} command{'s' if len(arguments) > 1 else ''}): "
+                    f"{seconds['rliable']:.1f} s by rliable's bootstrap, {seconds['at once']:.1f} s at "
+                    f"once: {seconds['rliable'] / seconds['at once']:.1f}x faster, the same tables")
+    printed.write(args.doc, "analysis-cost")
 
 
 if __name__ == "__main__":

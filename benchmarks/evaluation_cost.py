@@ -14,6 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.printed import Printed
+
 
 def seconds(script: str, steps: int, runs: int, evaluate: bool) -> float:
     module = importlib.import_module(script)
@@ -39,23 +41,18 @@ def main() -> None:
     parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
                         help="also put the lines into this file's generated block")
     args = parser.parse_args()
-    lines = [f"{numerics.cpu_model()}, {args.runs} runs x {args.steps:,} steps in one process, the median "
-             f"of {args.repeats} alternating repeats, evaluation at the defaults (every 50,000 steps 10 "
-             f"episodes, 100 at the end) against none:", ""]
-    print(lines[0])
+    printed = Printed(f"{numerics.cpu_model()}, {args.runs} runs x {args.steps:,} steps in one process, the "
+                      f"median of {args.repeats} alternating repeats, evaluation at the defaults (every "
+                      "50,000 steps 10 episodes, 100 at the end) against none:", "")
     for script in args.scripts:
         with_eval, without = [], []
         for _ in range(args.repeats):
             without.append(seconds(script, args.steps, args.runs, evaluate=False))
             with_eval.append(seconds(script, args.steps, args.runs, evaluate=True))
         ratio = statistics.median(with_eval) / statistics.median(without)
-        lines.append(f"- {script}: {statistics.median(without):.1f} s without, "
-                     f"{statistics.median(with_eval):.1f} s with evaluation: {ratio:.3f}x")
-        print(lines[-1])
-    if args.doc is not None:
-        from lab.analysis.readme import replace_block
-
-        replace_block(args.doc, "evaluation-cost", "\n".join(lines))
+        printed.add(f"- {script}: {statistics.median(without):.1f} s without, "
+                    f"{statistics.median(with_eval):.1f} s with evaluation: {ratio:.3f}x")
+    printed.write(args.doc, "evaluation-cost")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.printed import Printed
+
 DEFAULT_PERIOD = 60.0  # seconds: --checkpoint-every's default
 
 
@@ -105,22 +107,18 @@ def main() -> None:
                         help="also put the lines into this file's generated block")
     args = parser.parse_args()
     where = args.results_dir or Path(tempfile.gettempdir())
-    lines = [f"{numerics.cpu_model()}; runs written under {where}; {args.runs} runs x {args.steps:,} steps "
-             f"in one process, a checkpoint every {args.checkpoint_every:g} s, {args.repeats} batches "
-             "with fsync and as many with os.fsync a no-op, alternately:", ""]
-    print(lines[0])
+    printed = Printed(f"{numerics.cpu_model()}; runs written under {where}; {args.runs} runs x "
+                      f"{args.steps:,} steps in one process, a checkpoint every {args.checkpoint_every:g} s, "
+                      f"{args.repeats} batches with fsync and as many with os.fsync a no-op, "
+                      "alternately:", "")
     for script in args.scripts:
         synced, unsynced = [], []
         for _ in range(args.repeats):
             for sync, into in ((True, synced), (False, unsynced)):
                 into.append(measured(script, args.steps, args.runs, args.checkpoint_every, args.results_dir,
                                      sync))
-        lines.append(summary(script, args.runs, synced, unsynced))
-        print(lines[-1])
-    if args.doc is not None:
-        from lab.analysis.readme import replace_block
-
-        replace_block(args.doc, "fsync-cost", "\n".join(lines))
+        printed.add(summary(script, args.runs, synced, unsynced))
+    printed.write(args.doc, "fsync-cost")
 
 
 if __name__ == "__main__":
