@@ -45,9 +45,20 @@ _ROWS = 16  # rows that ``_narrow`` runs along its vectors at a time
 
 @numba.njit(numba.void(_ARRAY, _ARRAY, _ARRAY), cache=True, nogil=True, boundscheck=False)
 def _wide(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:  # pragma: no cover (compiled)
-    """``c[g, i, j] += a[g, i, k] * b[g, k, j]`` for k = 0, 1, ..., in that order, along j."""
+    """``c[g, i, j] += a[g, i, k] * b[g, k, j]`` for k = 0, 1, ..., in that order, along j: four rows
+    at a time, which share each load of ``b[g, k, j]``, then the rows left one at a time."""
+    whole = a.shape[1] - a.shape[1] % 4  # the rows in blocks of four
     for g in range(a.shape[0]):
-        for i in range(a.shape[1]):
+        for i in range(0, whole, 4):
+            for k in range(a.shape[2]):
+                x0, x1, x2, x3 = a[g, i, k], a[g, i + 1, k], a[g, i + 2, k], a[g, i + 3, k]
+                for j in range(b.shape[2]):
+                    w = b[g, k, j]
+                    c[g, i, j] += x0 * w
+                    c[g, i + 1, j] += x1 * w
+                    c[g, i + 2, j] += x2 * w
+                    c[g, i + 3, j] += x3 * w
+        for i in range(whole, a.shape[1]):
             for k in range(a.shape[2]):
                 x = a[g, i, k]
                 for j in range(b.shape[2]):
