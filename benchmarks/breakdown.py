@@ -23,6 +23,8 @@ from lab.envs import EnvPool
 
 import argparse
 import collections
+import contextlib
+import io
 import tempfile
 import time
 from pathlib import Path
@@ -95,28 +97,36 @@ def split_collecting(phases: list[tuple[str, float]], totals: collections.Counte
     return [*inside, engine_share, *(phase for phase in phases if phase[0] != COLLECTING)]
 
 
-def breakdown(algorithm: str, runs: int, steps: int,
-              env_id: str = "CartPole-v1") -> tuple[list[tuple[str, float]], float, int]:
+def timed_run(module, timers: list[tuple[object, str, str]], runs: int, steps: int,
+              flags: tuple[str, ...] = ()) -> tuple[collections.Counter, float]:
+    """Train ``runs`` runs of ``steps`` steps of ``module``'s script (and its ``flags``) in this
+    process, one worker, with each ``(owner, name, phase)`` of ``timers`` timed: each phase's
+    seconds, and the whole batch's."""
     totals: collections.Counter = collections.Counter()
-    other_env = env_id != "CartPole-v1"
-    nested = env_timers(env_id) if other_env else []
-    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in [*PHASES[algorithm], *nested]]
-    for owner, name, phase in [*PHASES[algorithm], *nested]:
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in timers]
+    for owner, name, phase in timers:
         timed(owner, name, phase, totals)
-    module = {"a2c": a2c, "dqn": dqn}[algorithm]
     try:
-        with tempfile.TemporaryDirectory() as results:
+        with tempfile.TemporaryDirectory() as results, contextlib.redirect_stdout(io.StringIO()):
+            argv = ["--total-steps", str(steps), "--runs", str(runs), "--workers", "1", "--quiet",
+                    "--results-dir", results, *flags]
             start = time.perf_counter()
-            flags = ["--total-steps", str(steps), "--runs", str(runs), "--workers", "1", "--quiet",
-                     "--results-dir", results]
-            if other_env:
-                flags += ["--env-id", env_id, "--eval-every", "0", "--final-eval-episodes", "0"]
-            status = launch.run(module.train, module.parser(), flags)
+            status = launch.run(module.train, module.parser(), argv)
             total = time.perf_counter() - start
-            assert status == 0
+        assert status == 0
     finally:
         for owner, name, original in originals:
             setattr(owner, name, original)
+    return totals, total
+
+
+def breakdown(algorithm: str, runs: int, steps: int,
+              env_id: str = "CartPole-v1") -> tuple[list[tuple[str, float]], float, int]:
+    other_env = env_id != "CartPole-v1"
+    nested = env_timers(env_id) if other_env else []
+    flags = ("--env-id", env_id, "--eval-every", "0", "--final-eval-episodes", "0") if other_env else ()
+    module = {"a2c": a2c, "dqn": dqn}[algorithm]
+    totals, total = timed_run(module, [*PHASES[algorithm], *nested], runs, steps, flags)
     phases = [(phase, totals[phase]) for _, _, phase in PHASES[algorithm]]
     rest = ("the rest (the loops, bookkeeping)", total - sum(seconds for _, seconds in phases))
     if other_env:

@@ -18,15 +18,12 @@ the rest of an update costs, over its products' time a step.
 
 from __future__ import annotations
 
-from lab import kernels, launch, numerics  # first: importing lab pins torch's and NumPy's code paths
+from lab import kernels, numerics  # first: importing lab pins torch's and NumPy's code paths
 from lab.engine.lifecycle import Lifecycle
 from lab.engine.rollouts import RolloutSampler
 
 import argparse
 import collections
-import contextlib
-import io
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,7 +31,7 @@ import torch
 
 import common
 import ppo
-from benchmarks.breakdown import timed
+from benchmarks.breakdown import timed_run
 from benchmarks.printed import Printed
 
 COLLECTING = "collecting rollouts (environments, NumPy forward, noise)"
@@ -48,23 +45,9 @@ PRODUCT_LOOPS = [(kernels, "_dense", PRODUCTS), (kernels, "_accumulate", PRODUCT
 
 
 def engine(runs: int, steps: int) -> tuple[collections.Counter, float]:
-    """Each phase's seconds and the whole batch's, for ``runs`` runs of ``steps`` steps."""
-    totals: collections.Counter = collections.Counter()
-    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in [*PHASES, *PRODUCT_LOOPS]]
-    for owner, name, phase in [*PHASES, *PRODUCT_LOOPS]:
-        timed(owner, name, phase, totals)
-    try:
-        with tempfile.TemporaryDirectory() as results, contextlib.redirect_stdout(io.StringIO()):
-            start = time.perf_counter()
-            flags = ["--total-steps", str(steps), "--runs", str(runs), "--workers", "1", "--quiet",
-                     "--results-dir", results]
-            status = launch.run(ppo.train, ppo.parser(), flags)
-            total = time.perf_counter() - start
-        assert status == 0
-    finally:
-        for owner, name, original in originals:
-            setattr(owner, name, original)
-    return totals, total
+    """Each phase's seconds, the products' among them, and the whole batch's, for ``runs`` runs of
+    ``steps`` steps."""
+    return timed_run(ppo, [*PHASES, *PRODUCT_LOOPS], runs, steps)
 
 
 def common_way(steps: int) -> dict:
