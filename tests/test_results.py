@@ -175,6 +175,11 @@ def configured(env_id: str, name: str | None, flag: str) -> set:
     return {c[flag] for c in configs if flag in c}
 
 
+def configs(env_id: str, name: str) -> list[dict]:
+    """The configurations of the committed runs of ``name`` on ``env_id``."""
+    return [json.loads(p.read_text())["config"] for p in (RESULTS / env_id / name).glob("seed_*.json")]
+
+
 def default(command: str, flag: str):
     """The default of ``flag`` (its dest) in the parser of ``command`` (a script, or reproduce)."""
     module = __import__(command)
@@ -540,6 +545,28 @@ CLAIMS = [  # (what a page says, whether the runs say it)
      and env_claims("Acrobot-v1")["PPO > REINFORCE (ours)"] == "supported"
      and env_claims("Acrobot-v1")["PPO > A2C (ours)"] == "not shown"
      and abs(finals(acrobot("ppo")).mean() - finals(acrobot("a2c")).mean()) < 1),
+    ("PPO's committed\nruns on Pendulum take `ppo.py`'s defaults instead (CleanRL's `ppo.py` for CartPole: "
+     "rollouts of\n4 x 128 steps, 4 epochs of 4 minibatches, 2.5e-4 annealed over the run, an entropy weight "
+     "of\n0.01), with gamma = 0.9",
+     lambda: all(configured("Pendulum-v1", "ppo", flag) == {default("ppo", flag)} == {value}
+                 for flag, value in (("num_envs", 4), ("num_steps", 128), ("update_epochs", 4),
+                                     ("num_minibatches", 4), ("lr", 2.5e-4), ("anneal_lr", True),
+                                     ("ent_coef", 0.01)))
+     and configured("Pendulum-v1", "ppo", "gamma") == {0.9}),
+    ("PPO here makes 16 minibatch steps per rollout of 512 steps",
+     lambda: {c["update_epochs"] * c["num_minibatches"] for c in configs("Pendulum-v1", "ppo")} == {16}
+     and {c["num_envs"] * c["num_steps"] for c in configs("Pendulum-v1", "ppo")} == {512}),
+    ("the median over its 5 runs of the first step at which its 100-episode mean reaches -250 is\n976,800",
+     lambda: len(pendulum("ppo").runs) == 5
+     and np.median([metrics.steps_to_threshold(r, -250.0) for r in pendulum("ppo").runs]) == 976_800),
+    ("a mean of -198 over each run's last 100 training\nepisodes and of -210 over its 100 greedy episodes "
+     "(the summary), both within one standard\ndeviation of the Zoo agent's mean",
+     lambda: round(float(finals(pendulum("ppo")).mean())) == -198
+     and round(float(evaluations(pendulum("ppo")).mean())) == -210
+     and all(abs(v - -172.225) < 104.159 for v in (finals(pendulum("ppo")).mean(),
+                                                  evaluations(pendulum("ppo")).mean()))
+     and {json.loads(p.read_text())["final_evaluation"]["episodes"]
+          for p in (RESULTS / "Pendulum-v1" / "ppo").glob("seed_*.json")} == {100}),
     ("The 5-seed claims table\nsupports none of the report's orderings",
      lambda: [r for c, r in env_claims("Pendulum-v1").items() if "(ours)" not in c] == ["not shown"] * 3),
     # ablations
