@@ -31,7 +31,8 @@ KEEPS_ITS_OWN), and draws each environment's figures.
 --robot-arm runs the report's closing claim on MuJoCo's arms (ROBOT_ARM): the six policy-gradient
 scripts and DQN on a grid of --action-bins values a torque, at each script's defaults, 10 seeds on
 Reacher-v5 and 5 on Pusher-v5, 1M steps a run (docs/beyond-cartpole.md says why), then draws each
-arm's figures and claims.
+arm's figures and claims, each policy-gradient method against DQN on each arm beside the same
+pair on CartPole-v1, and PPO's returns beside CleanRL's published ones (lab.analysis.arms).
 
 A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
 (python -m lab.analysis.compare): identical rows, or final returns that agree statistically, or that
@@ -39,7 +40,7 @@ differ.
 """
 
 from lab import cli, launch, numerics  # first: importing lab pins torch's and NumPy's code paths
-from lab.analysis import compare
+from lab.analysis import arms, compare
 from lab.analysis.readme import replace_block
 from lab.defaults import DEFAULT_RESULTS
 from lab.files.writing import now
@@ -207,6 +208,17 @@ def run_beyond_cartpole(args, parser, readme: list[str], jobs: dict[str, list]) 
     return status
 
 
+def arm_tables(results_dir: Path, in_repo: bool) -> None:
+    """The arms' claims against DQN beside CartPole's, and PPO's returns beside the published ones
+    (``lab.analysis.arms``): into docs/beyond-cartpole.md's blocks for this project's results/,
+    else printed."""
+    if in_repo:
+        arms.write_blocks(results_dir, BEYOND_PAGE, list(ROBOT_ARM))
+    else:
+        against = arms.against_dqn(results_dir, list(ROBOT_ARM))
+        print(f"{arms.claims_table(against)}\n\n{arms.ppo_table(results_dir, list(ROBOT_ARM))}")
+
+
 def build_parser() -> cli.ArgumentParser:
     """The command line of reproduce.py."""
     parser = cli.ArgumentParser(prog="reproduce.py", description=__doc__)
@@ -300,9 +312,11 @@ def main() -> None:
                         f"{minutes(seconds_since(clock))}.", in_repo)
     if status == 0 and args.robot_arm:
         clock = now()
-        arms = robot_arm_jobs(args)
-        status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arms)
-        if status == 0 and any(trained_since(job, clock) for env_jobs in arms.values() for job in env_jobs):
+        arm_jobs = robot_arm_jobs(args)
+        status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arm_jobs)
+        if status == 0:
+            arm_tables(args.results_dir, in_repo)
+        if status == 0 and any(trained_since(job, clock) for jobs_of in arm_jobs.values() for job in jobs_of):
             report_time("arm-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
                         f"{' and '.join(ROBOT_ARM)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)

@@ -516,3 +516,54 @@ def files_named(entry: str) -> list[str]:
         pattern = re.escape(name).replace(r"\{png,pdf\}", "(png|pdf|svg)")
         names.append(re.sub(r"<[^>]+>", ".+", pattern.replace("\\<", "<").replace("\\>", ">")))
     return names
+
+
+def arm_run(root, env_id: str, method: str, seed: int, returns: list[float],
+            final_evaluation: float | None = None, total_steps: int = 5_000, length: int = 50) -> None:
+    """A completed run of ``method`` at its defaults on ``env_id``: episodes of ``length`` steps."""
+    folder = root / env_id / method
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = ["episode,env_steps,return,length"] + [f"{i},{i * length},{r},{length}"
+                                                   for i, r in enumerate(returns, start=1)]
+    (folder / f"seed_{seed}.csv").write_text("\n".join(lines) + "\n")
+    evaluated = {} if final_evaluation is None else {"final_evaluation": {"mean_return": final_evaluation}}
+    info = {"status": "completed", "env_steps": len(returns) * length,
+            "config": {"total_steps": total_steps, "final_eval_episodes": 100},
+            "identity": {"method": method, "flags": {}, "setting": False}, **evaluated}
+    (folder / f"seed_{seed}.json").write_text(json.dumps(info))
+
+
+def test_the_arms_tables_read_each_method_against_dqn_and_ppo_against_published(tmp_path):
+    """Runs whose answers are known by hand: on Reacher every A2C run ends above every DQN run
+    (P = 1, its interval [1, 1]: supported); on CartPole every one below (0: contradicted); 2 PPO
+    runs against 3 of DQN are too few; Pusher has no runs. PPO's table: the mean and std of the last
+    100 episodes (-8 and -6: -7 ± 1) and of the final evaluations (-5 and -3: -4 ± 1)."""
+    from lab.analysis import arms
+
+    for seed in range(3):
+        arm_run(tmp_path, "Reacher-v5", "a2c", seed, [-50.0] * 10 + [-5.0 - seed] * 100)  # the last 100 count
+        arm_run(tmp_path, "Reacher-v5", "dqn_replay_target", seed, [-10.0 - seed] * 100)
+        arm_run(tmp_path, "CartPole-v1", "a2c", seed, [100.0 + seed] * 100)
+        arm_run(tmp_path, "CartPole-v1", "dqn_replay_target", seed, [300.0] * 100)
+    for seed, (last, evaluated) in enumerate([(-8.0, -5.0), (-6.0, -3.0)]):  # of 150 episodes, 100 count
+        arm_run(tmp_path, "Reacher-v5", "ppo", seed, [-40.0] * 50 + [last] * 100, evaluated, 7_500)
+    claims = {(c.x, c.env_id): c for c in arms.against_dqn(tmp_path, ["Reacher-v5", "Pusher-v5"], reps=200)}
+    assert len(claims) == 6 * 3
+    assert claims["a2c", "Reacher-v5"].estimate == (1.0, 1.0, 1.0)
+    assert claims["a2c", "Reacher-v5"].reading == "supported" and claims["a2c", "Reacher-v5"].runs == (3, 3)
+    assert claims["a2c", "CartPole-v1"].estimate == (0.0, 0.0, 0.0)
+    assert claims["a2c", "CartPole-v1"].reading == "contradicted"
+    # PPO's runs are of another length than DQN's: not compared
+    assert claims["ppo", "Reacher-v5"].reading == "no runs" and claims["ppo", "Reacher-v5"].runs == (2, 3)
+    assert claims["a2c", "Pusher-v5"].reading == claims["reinforce", "CartPole-v1"].reading == "no runs"
+    table = arms.claims_table(list(claims.values()))
+    assert "| A2C > DQN + replay + target network | Reacher-v5 | 3 | 1.00 [1.00, 1.00] | supported |" in table
+    assert "| A2C > DQN + replay + target network | Pusher-v5 | 0 | - | no runs |" in table
+    for seed in range(3):  # PPO of DQN's length, 2 runs: a value, but too few for a reading
+        arm_run(tmp_path, "Reacher-v5", "dqn_replay_target", seed, [-10.0 - seed] * 150, total_steps=7_500)
+    ppo = next(c for c in arms.against_dqn(tmp_path, ["Reacher-v5"], reps=200) if c.x == "ppo")
+    assert ppo.estimate[0] == 1.0 and ppo.reading == "too few runs"
+    ppo_rows = arms.ppo_table(tmp_path, ["Reacher-v5", "Pusher-v5"]).splitlines()
+    assert ppo_rows[2] == ("| Reacher-v5 | 7,500 | -7.00 ± 1.00 (2) | -4.00 ± 1.00 (2, 100 episodes each) | "
+                           "-4.65 ± 0.96 at 8M |")
+    assert ppo_rows[3] == "| Pusher-v5 | - | no runs | no runs | -40.38 ± 7.15 at 1M; -30.35 ± 6.43 at 8M |"

@@ -702,13 +702,19 @@ def regenerated(page: str, tmp_path: Path, monkeypatch) -> str:
 
     for figures in ("results_figures", "evidence_figures", "sweep_figures"):
         monkeypatch.setattr(plot_results, figures, lambda *args, **kwargs: [])
+    # the arms' figures and blocks are drawn once their runs are committed (until then, empty)
+    arms = [env_id for env_id in reproduce().ROBOT_ARM if (RESULTS / env_id).is_dir()]
     commands = {"docs/results.md": [["--results-dir", str(RESULTS)], *reproduce().ablation_plots(RESULTS)],
                 "docs/beyond-cartpole.md": [reproduce().beyond_cartpole_plot(RESULTS, env_id)
-                                            for env_id in reproduce().BEYOND_CARTPOLE]}[page]
+                                            for env_id in [*reproduce().BEYOND_CARTPOLE, *arms]]}[page]
     copy = tmp_path / Path(page).name
     shutil.copy(ROOT / page, copy)
     for command in commands:
         assert plot_results.main([*command, "--readme", str(copy), "--out-dir", str(tmp_path / "out")]) == 0
+    if page == "docs/beyond-cartpole.md":  # reproduce.py --robot-arm's tables of the arms against DQN
+        from lab.analysis import arms as arm_tables
+
+        arm_tables.write_blocks(RESULTS, copy, list(reproduce().ROBOT_ARM))
     return copy.read_text()
 
 
@@ -717,7 +723,9 @@ def regenerated(page: str, tmp_path: Path, monkeypatch) -> str:
                          *(f"sweep-{reproduce().ablation_name(script, grid)}"
                            for script, grid in reproduce().ABLATIONS)]),
     ("docs/beyond-cartpole.md", ["summary-Acrobot-v1", "claims-Acrobot-v1", "summary-Pendulum-v1",
-                                 "claims-Pendulum-v1"]),
+                                 "claims-Pendulum-v1", "arm-claims", "arm-ppo",
+                                 *(f"{kind}-{env_id}" for env_id in reproduce().ROBOT_ARM
+                                   for kind in ("summary", "claims"))]),
 ])
 def test_every_generated_table_of_the_runs_is_what_the_runs_give(page, names, tmp_path, monkeypatch):
     """Each block of the runs, written anew from the committed runs by the code that wrote it, is the
@@ -727,6 +735,48 @@ def test_every_generated_table_of_the_runs_is_what_the_runs_give(page, names, tm
     mine, anew = dict(BLOCK.findall(text)), dict(BLOCK.findall(regenerated(page, tmp_path, monkeypatch)))
     assert set(names) <= set(mine) and set(anew) == set(mine)
     assert [name for name in mine if anew[name] != mine[name]] == []
+
+
+def arm_rows() -> list[list[str]]:
+    """The cells of each row of docs/beyond-cartpole.md's table of the arms against DQN."""
+    block = dict(BLOCK.findall(PAGES["docs/beyond-cartpole.md"]))["arm-claims"]
+    return [[cell.strip() for cell in line.strip("|").split("|")] for line in block.splitlines()[2:]]
+
+
+def test_the_arms_claims_against_dqn_are_the_count_over_all_pairs_of_the_runs():
+    """Each row of the arms' table, P(X > DQN) on Reacher-v5, Pusher-v5 and CartPole-v1, against the
+    plain count and bootstrap of the committed runs' final returns; a row without runs has none."""
+    labels = {m.label: m.folder for m in catalogue.ALGORITHMS.values()}
+    rows = arm_rows()
+    envs = [*reproduce().ROBOT_ARM, "CartPole-v1"]
+    assert [(row[0], row[1]) for row in rows] == [
+        (f"{m.label} > DQN + replay + target network", env_id)
+        for m in catalogue.ALGORITHMS.values() if not m.dqn for env_id in envs]
+    for claim, env_id, runs, stated, reading in rows:
+        x = labels[claim.split(" > ")[0]]
+        held = [RESULTS / env_id / name for name in (x, "dqn_replay_target")]
+        if not all(any(folder.glob("seed_*.json")) for folder in held):
+            assert (stated, reading) == ("-", "no runs"), (claim, env_id)
+            continue
+        mine, dqn = (finals(beyond(env_id, folder.name)) for folder in held)
+        assert runs == (str(len(mine)) if len(mine) == len(dqn) else f"{len(mine)} and {len(dqn)}")
+        p, low, high = (float(v) for v in stated.replace("[", "").replace("]", "").replace(",", "").split())
+        assert agrees((p, low, high), mine, dqn, 2), (claim, env_id, stated, pairs_better(mine, dqn))
+        assert reading == ("supported" if low > 0.5 else "contradicted" if high < 0.5 else "not shown")
+
+
+def test_the_published_returns_beside_ppo_are_the_ones_the_page_cites():
+    """lab.analysis.arms.PUBLISHED, which the table of PPO against published results prints, is
+    the plan's table of sources: each return at its steps on the v4 arm CleanRL ran."""
+    from lab.analysis import arms as arm_tables
+
+    cited = [line for line in PAGES["docs/beyond-cartpole.md"].splitlines() if line.startswith("| [CleanRL")
+             or line.startswith("| the same |")]
+    for env_id, published in arm_tables.PUBLISHED.items():
+        for steps, mean, std in published:
+            v4 = f"| {env_id.replace('-v5', '-v4')} | {steps / 1e6:g}M"
+            stated = f"| {mean:.2f} ± {std:.2f} |"
+            assert any(v4 in line and stated in line for line in cited), (env_id, steps)
 
 
 def test_the_timing_lines_count_the_committed_runs():
