@@ -19,7 +19,7 @@ exploration over the first quarter of the run, which is CleanRL's 250,000 steps 
 1M steps. The seeds of one command train together, each exactly its own run (see lab/engine/).
 """
 
-from lab import cli, launch  # first: importing lab pins torch's and NumPy's code paths
+from lab import cli, envs, launch  # first: importing lab pins torch's and NumPy's code paths
 from lab.engine import Runs
 
 import argparse
@@ -183,11 +183,19 @@ def variant(args: argparse.Namespace) -> str:
     return "_".join(["dqn", *parts]) if parts else "dqn_naive"
 
 
+# what each action adds to a step (the Q-network's output layer in acting, in the minibatches'
+# forward and backward passes, in Adam), in policy-gradient steps on an arm (A2C's on Reacher-v5), at
+# the defaults: measured by python -m benchmarks.dqn_actions (docs/speed.md), AMD EPYC, family 26, model 2
+WORK_PER_ACTION = 0.0047
+
+
 def work_per_step(args: argparse.Namespace) -> float:
     """What one step costs against a policy-gradient one, to balance the workers: the update, one
     minibatch every --train-freq steps, costs about a quarter of a step per transition in it (measured
-    on CartPole: most of a step's time with replay's 128, a small part with the 10 newest)."""
-    return 1 + (args.batch_size if args.replay else args.train_freq) / args.train_freq / 4
+    on CartPole's 2 actions: most of a step's time with replay's 128, a small part with the 10 newest);
+    each action beyond those 2 adds WORK_PER_ACTION (an arm's grid of them)."""
+    per_transition = 1 + (args.batch_size if args.replay else args.train_freq) / args.train_freq / 4
+    return per_transition + (envs.discrete_actions(args.env_id, args.action_bins) - 2) * WORK_PER_ACTION
 
 
 def parser() -> cli.ScriptParser:

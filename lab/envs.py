@@ -19,6 +19,7 @@ from lab import streams
 from lab.cartpole import CartPoles, Step, cartpoles, is_plain_cartpole
 
 import pickle
+from functools import cache
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +32,17 @@ def make(env_id: str, action_bins: int | None = None, **kwargs) -> gym.Env:
     ``np.unravel_index(i, (K,) * d)[j]`` of K equal bins between the bounds)."""
     env = gym.make(env_id, **kwargs)
     return env if action_bins is None else DiscretizeAction(env, bins=action_bins)
+
+
+@cache
+def discrete_actions(env_id: str, action_bins: int | None = None) -> int:
+    """How many actions a DQN run of ``env_id`` chooses from: its Discrete actions, or the points of
+    its grid of ``action_bins`` values a dimension (``make``)."""
+    env = make(env_id, action_bins)
+    try:
+        return int(env.action_space.n)
+    finally:
+        env.close()
 
 
 class EnvPool:

@@ -260,3 +260,73 @@ def test_cartpole_runs_give_the_same_rows_through_gymnasiums_own_step(tmp_path, 
         rows = [without_wall_time(read_rows(folder_of(dqn, tmp_path / where, *flags) / f"seed_{seed}.csv"))
                 for where in ("fast", "own")]
         assert rows[0] == rows[1]
+
+
+def speed_page_steps() -> dict[int, float]:
+    """docs/speed.md's dqn-actions table (benchmarks.dqn_actions): microseconds a DQN step by its
+    actions, and A2C's on Reacher-v5 (key 0); and the share of A2C's step an action costs (key -1)."""
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "speed.md").read_text()
+    block = page.split("<!-- dqn-actions:start -->")[1].split("<!-- dqn-actions:end -->")[0]
+    rows = re.findall(r"\| DQN on [^|]+ \| ([\d,]+) \| (\d+) \|", block)
+    steps = {int(n.replace(",", "")): float(us) for n, us in rows}
+    steps[0] = float(re.search(r"\| A2C on Reacher-v5, for scale \| \| (\d+) \|", block).group(1))
+    steps[-1] = float(re.search(r"an action costs ([\d.]+) of A2C's step", block).group(1))
+    return steps
+
+
+def test_the_planner_weighs_a_dqn_step_by_its_grid_of_actions_as_measured():
+    """CartPole's DQN step weighs what it did (4.2 policy-gradient steps with replay, 1.25 without);
+    each action beyond its 2 adds the page's measured share of A2C's step on Reacher-v5: by hand,
+    Pusher's 3^7 = 2,187 actions 4.2 + 2,185 x 0.0047 = 14.4695, Reacher's 5^2 = 25 4.3081."""
+    parser = dqn.parser()
+
+    def work(*flags: str) -> float:
+        return parser.jobs(dqn.train, parser.parse_args(list(flags)))[0].work / 1_000_000
+
+    measured = speed_page_steps()
+    assert dqn.WORK_PER_ACTION == measured[-1]
+    assert work() == 4.2 and work("--no-replay") == 1.25
+    assert work("--env-id", "Pusher-v5", "--action-bins", "3") == pytest.approx(14.4695)
+    assert work("--env-id", "Reacher-v5", "--action-bins", "5") == pytest.approx(4.3081)
+
+
+def test_the_arm_experiments_longest_batch_goes_first_and_the_workers_end_together():
+    """reproduce.py --robot-arm's batches on 2 workers, each run costing the page's measured time a
+    step (a policy-gradient method's A2C's on Reacher-v5, PPO's ppo.work_per_step times it, DQN's its
+    grid's): the planner gives out first the batch that takes longest, Pusher's DQN, and as each
+    worker asks for the next batch when it is free (lab.running.workers), the busiest ends within 5%
+    of an even split. With every DQN step weighed alike (no action term), Reacher's DQN goes first
+    (and at these times the workers still end within 5%)."""
+    from lab import planning
+
+    import reproduce
+
+    measured = speed_page_steps()
+    args = reproduce.build_parser().parse_args(["--robot-arm", "--skip-main", "--workers", "2"])
+    jobs = [job for env_jobs in reproduce.robot_arm_jobs(args).values() for job in env_jobs]
+    assert {job.script for job in jobs} >= {"dqn.py", "ppo.py", "a2c.py"}
+
+    def seconds(job) -> float:  # a run's time at the measured costs
+        if job.script == "dqn.py":
+            actions = envs.discrete_actions(job.args.env_id, job.args.action_bins)
+            return job.args.total_steps * measured[actions]
+        return job.args.total_steps * measured[0] * (job.work_per_step if job.script == "ppo.py" else 1.0)
+
+    def schedule() -> tuple[tuple[str, bool], float]:
+        batches, times = planning.batches(jobs, 2), [0.0, 0.0]
+        longest = max(batches, key=lambda batch: sum(seconds(jobs[i]) for i in batch))
+        for batch in batches:  # in its order, each batch to the first worker free
+            times[times.index(min(times))] += sum(seconds(jobs[i]) for i in batch)
+        first = jobs[batches[0][0]]
+        return (f"{first.args.env_id} {first.script}", batches[0] == longest), max(times) / (sum(times) / 2)
+
+    (first, longest_first), busiest = schedule()
+    assert (first, longest_first) == ("Pusher-v5 dqn.py", True) and busiest < 1.05
+    for job in jobs:
+        if job.script == "dqn.py":
+            job.work_per_step = 4.2
+    (first, longest_first), busiest = schedule()
+    assert (first, longest_first) == ("Reacher-v5 dqn.py", False) and busiest < 1.05
