@@ -1,22 +1,25 @@
-"""Where the time goes: one batch of runs of A2C and one of DQN, timed phase by phase.
+"""Where the time goes: one batch of runs of A2C and one of DQN (or of PPO), timed phase by phase.
 
     python -m benchmarks.breakdown [--runs 5] [--a2c-steps 300000] [--dqn-steps 200000] [--doc docs/speed.md]
-    python -m benchmarks.breakdown --env-id Reacher-v5 --algorithms a2c --a2c-steps 50000 --doc docs/speed.md
+    python -m benchmarks.breakdown --env-id Reacher-v5 --algorithms a2c ppo --a2c-steps 50000 \
+        --ppo-steps 50000 --doc docs/speed.md
 
 Each batch trains in this process (one core, one torch thread) with the engine's own code; timers
 wrap the engine's and the script's phases. Printed per algorithm: seconds and share of each phase,
 and its cost per environment step in microseconds; and, for scale, what one step of gymnasium's
-CartPole-v1 costs alone. On another environment than CartPole (``--env-id``, A2C; no evaluations,
-which would step environments outside the phases), collecting episodes is split three ways: the
-environments' own step (for MuJoCo's arms, its physics, ``mj_step`` through ``do_simulation``,
-apart from the rest of gymnasium's step: reward, observation, wrappers) and the engine's share
-around it (the NumPy forward pass, the noise, the episodes' bookkeeping).
+CartPole-v1 costs alone. On another environment than CartPole (``--env-id``, A2C and PPO; no
+evaluations, which would step environments outside the phases), collecting episodes (PPO's
+rollouts) is split three ways: the environments' own step and reset (for MuJoCo's arms, its
+physics, ``mj_step`` through ``do_simulation``, apart from the rest of gymnasium's step and reset:
+reward, observation, wrappers) and the engine's share around it (the NumPy forward pass, the noise,
+the episodes' bookkeeping).
 """
 
 from __future__ import annotations
 
 from lab import engine, launch, numerics  # first: importing lab pins torch's and NumPy's code paths
 from lab.engine.lifecycle import Lifecycle
+from lab.engine.rollouts import RolloutSampler
 from lab.engine.sampler import EpisodeSampler
 from lab.engine.stepper import StepDriver
 from lab.envs import EnvPool
@@ -33,6 +36,7 @@ import torch
 import a2c
 import common
 import dqn
+import ppo
 
 
 def timed(owner, name: str, phase: str, totals: collections.Counter) -> None:
@@ -63,17 +67,25 @@ PHASES = {
             (torch.Tensor, "backward", "backward"),
             (common.Adam, "step", "Adam"),
             (engine.Runs, "next_episodes", "episode ends: checks, rows, resets")],
+    "ppo": [(RolloutSampler, "collect", "collecting rollouts (environments, NumPy forward, noise)"),
+            (common, "rollout_gae", "GAE(lambda) over the rollout"),
+            (ppo, "losses", "losses (forward passes of the minibatches)"),
+            (torch.Tensor, "backward", "backward"),
+            (common, "clip_gradients", "gradient clipping"),
+            (common.Adam, "step", "Adam"),
+            (Lifecycle, "episodes_ended", "checks and rows")],
 }
+REST = {"ppo": "the rest (the rollout's values and log-probabilities, its minibatches, the loops)"}
+STEPS = {"a2c": 300_000, "dqn": 200_000, "ppo": 200_000}  # each run's, by default
 
 
 ENV_STEP, PHYSICS = "environments' step", "MuJoCo's physics"
-COLLECTING = PHASES["a2c"][0][2]
 
 
 def env_timers(env_id: str) -> list[tuple[object, str, str]]:
-    """The timers inside A2C's collecting on ``env_id``: its environments' step, and for MuJoCo's
-    environments the physics within it."""
-    timers = [(EnvPool, "step", ENV_STEP)]
+    """The timers inside A2C's and PPO's collecting on ``env_id``: its environments' step and reset,
+    and for MuJoCo's environments the physics within them."""
+    timers = [(EnvPool, "step", ENV_STEP), (EnvPool, "reset", ENV_STEP)]
     if "mujoco" in gym.spec(env_id).entry_point:
         from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
@@ -83,16 +95,17 @@ def env_timers(env_id: str) -> list[tuple[object, str, str]]:
 
 def split_collecting(phases: list[tuple[str, float]], totals: collections.Counter,
                      mujoco: bool) -> list[tuple[str, float]]:
-    """A2C's phases with collecting episodes split into its environments' share and the engine's
-    (the timers nest: the physics within the environments' step within collecting)."""
+    """A2C's or PPO's phases with collecting (the first) split into its environments' share and the
+    engine's (the timers nest: the physics within the environments' step within collecting)."""
+    collecting = phases[0][0]
     physics = totals[PHYSICS] if mujoco else 0.0
     inside = ([("collecting: MuJoCo's physics (mj_step, through do_simulation)", physics),
-               ("collecting: the rest of gymnasium's step (reward, observation, wrappers)",
+               ("collecting: the rest of gymnasium's step and reset (reward, observation, wrappers)",
                 totals[ENV_STEP] - physics)] if mujoco else
-              [("collecting: the environments' step", totals[ENV_STEP])])
+              [("collecting: the environments' step and reset", totals[ENV_STEP])])
     engine_share = ("collecting: the engine's (NumPy forward, noise, the episodes' bookkeeping)",
-                    totals[COLLECTING] - totals[ENV_STEP])
-    return [*inside, engine_share, *(phase for phase in phases if phase[0] != COLLECTING)]
+                    totals[collecting] - totals[ENV_STEP])
+    return [*inside, engine_share, *phases[1:]]
 
 
 def breakdown(algorithm: str, runs: int, steps: int,
@@ -103,7 +116,7 @@ def breakdown(algorithm: str, runs: int, steps: int,
     originals = [(owner, name, getattr(owner, name)) for owner, name, _ in [*PHASES[algorithm], *nested]]
     for owner, name, phase in [*PHASES[algorithm], *nested]:
         timed(owner, name, phase, totals)
-    module = {"a2c": a2c, "dqn": dqn}[algorithm]
+    module = {"a2c": a2c, "dqn": dqn, "ppo": ppo}[algorithm]
     try:
         with tempfile.TemporaryDirectory() as results:
             start = time.perf_counter()
@@ -118,9 +131,10 @@ def breakdown(algorithm: str, runs: int, steps: int,
         for owner, name, original in originals:
             setattr(owner, name, original)
     phases = [(phase, totals[phase]) for _, _, phase in PHASES[algorithm]]
-    rest = ("the rest (the loops, bookkeeping)", total - sum(seconds for _, seconds in phases))
+    rest = (REST.get(algorithm, "the rest (the loops, bookkeeping)"),
+            total - sum(seconds for _, seconds in phases))
     if other_env:
-        phases = split_collecting(phases, totals, len(nested) == 2)
+        phases = split_collecting(phases, totals, any(phase == PHYSICS for _, _, phase in nested))
     return [*phases, rest], total, runs * steps
 
 
@@ -142,21 +156,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=5, help="runs in each batch")
-    parser.add_argument("--a2c-steps", type=int, default=300_000, help="steps of each A2C run")
-    parser.add_argument("--dqn-steps", type=int, default=200_000, help="steps of each DQN run")
-    parser.add_argument("--algorithms", nargs="+", choices=list(PHASES), default=list(PHASES))
+    parser.add_argument("--a2c-steps", type=int, default=STEPS["a2c"], help="steps of each A2C run")
+    parser.add_argument("--dqn-steps", type=int, default=STEPS["dqn"], help="steps of each DQN run")
+    parser.add_argument("--ppo-steps", type=int, default=STEPS["ppo"], help="steps of each PPO run")
+    parser.add_argument("--algorithms", nargs="+", choices=list(PHASES), default=["a2c", "dqn"])
     parser.add_argument("--env-id", default="CartPole-v1",
-                        help="environment of the runs (another than CartPole-v1: A2C only)")
+                        help="environment of the runs (another than CartPole-v1: A2C and PPO only)")
     parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
                         help="also put the tables into this file's generated block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     pinned = "pinned numerics" if numerics.requested() else "native numerics"
-    if args.env_id != "CartPole-v1" and args.algorithms != ["a2c"]:
-        parser.error("argument --env-id: another environment than CartPole-v1 is for --algorithms a2c")
+    if args.env_id != "CartPole-v1" and "dqn" in args.algorithms:
+        parser.error("argument --env-id: another environment than CartPole-v1 is for --algorithms a2c ppo")
     lines = [f"{numerics.cpu_model()}, one core, {pinned}; one batch of {args.runs} runs per algorithm. "
              f"For scale: gymnasium's CartPole-v1 step alone takes {env_step_cost() * 1e6:.1f} us.", ""]
-    for algorithm, steps in (("a2c", args.a2c_steps), ("dqn", args.dqn_steps)):
+    for algorithm, steps in (("a2c", args.a2c_steps), ("dqn", args.dqn_steps), ("ppo", args.ppo_steps)):
         if algorithm not in args.algorithms:
             continue
         phases, total, env_steps = breakdown(algorithm, args.runs, steps, args.env_id)

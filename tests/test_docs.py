@@ -379,3 +379,26 @@ def test_the_pages_counts_of_scripts_and_of_a_figures_curves_are_the_trees():
                 if len(list(folder.glob("seed_*.json"))) != int(runs[1]):
                     wrong.append((page.name, alt, folder.name))
     assert wrong == [] and figures >= 5
+
+
+def test_the_engines_share_of_a2c_and_ppo_on_reacher_is_what_speed_md_says():
+    """docs/speed.md's breakdown on Reacher-v5 (benchmarks.breakdown): for A2C and for PPO the
+    environments' step and reset (MuJoCo's physics and gymnasium's around it) is the largest part,
+    the engine's own share (its part of collecting, the checks and rows, the rest) is under half,
+    and PPO's update (GAE to Adam) takes a larger share than A2C's (losses to Adam)."""
+    page = (ROOT / "docs" / "speed.md").read_text()
+    block = page.split("<!-- breakdown-Reacher-v5-5:start -->")[1].split("<!-- breakdown-Reacher-v5-5:end")[0]
+    tables = {}
+    for part in re.split(r"\n(?=(?:a2c|ppo) on Reacher-v5)", block)[1:]:
+        rows = re.findall(r"^\| (.+?) \| [\d.]+ \| (\d+)% \|", part, re.M)
+        tables[part.split()[0]] = {name: int(share) for name, share in rows}
+    assert set(tables) == {"a2c", "ppo"}
+    engine_rows = ("collecting: the engine's", "checks and rows", "the rest")
+    for name, shares in tables.items():
+        assert 98 <= sum(shares.values()) <= 102, name  # every phase, each share rounded
+        environment = sum(v for k, v in shares.items() if "MuJoCo's physics" in k or "gymnasium's step" in k)
+        engine = sum(v for k, v in shares.items() if k.startswith(engine_rows))
+        update = sum(shares.values()) - environment - engine
+        assert environment > max(engine, update) and engine < 50, (name, environment, engine, update)
+        tables[name] = update
+    assert tables["ppo"] > tables["a2c"]
