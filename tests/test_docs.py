@@ -402,3 +402,19 @@ def test_the_engines_share_of_a2c_and_ppo_on_reacher_is_what_speed_md_says():
         assert environment > max(engine, update) and engine < 50, (name, environment, engine, update)
         tables[name] = update
     assert tables["ppo"] > tables["a2c"]
+
+
+def test_the_readme_says_where_mujocos_bits_were_verified():
+    """The README's line on MuJoCo's arms names the checks and the CPU the committed files were made
+    on: the fingerprint table's lines of each arm and the golden rows of A2C on Reacher, both of the
+    AMD EPYC family its first line and made_on.txt name."""
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    table = (ROOT / "tests" / "fingerprints.txt").read_text().splitlines()
+    made_on = (ROOT / "tests" / "golden" / "made_on.txt").read_text()
+    family = re.match(r"# AMD EPYC \(family (\d+), model \d+\)", table[0]).group(1)
+    assert made_on.startswith(f"AMD EPYC (family {family},")
+    for arm in ("Reacher-v5", "Pusher-v5"):
+        assert any(line.startswith(f"env.{arm} pool") for line in table), arm
+    assert (ROOT / "tests" / "golden" / "a2c_reacher.txt").is_file()
+    assert ("MuJoCo's arms (its own C code) by their fingerprints (each arm's steps under fixed actions, "
+            f"hashed) and golden rows (A2C on Reacher), made on family {family} only.") in readme
