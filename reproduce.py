@@ -8,6 +8,7 @@ Figure 2 with their seeds, then the figures and the summary, and a verdict again
     python reproduce.py --ablations           # and then the ablation sweeps
     python reproduce.py --beyond-cartpole     # and the policy-gradient methods on Acrobot and Pendulum
     python reproduce.py --robot-arm --skip-main   # MuJoCo's arms: policy gradients against DQN's grid
+    python reproduce.py --robot-arm Reacher-v5 --skip-main   # one of them
     python reproduce.py --results-dir results --seeds 20 --ablations --force   # regenerate results/
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
@@ -182,10 +183,11 @@ def beyond_cartpole_jobs(args) -> dict[str, list]:
 
 
 def robot_arm_jobs(args) -> dict[str, list]:
-    """The jobs of each arm of ROBOT_ARM: the policy-gradient scripts and DQN on its grid, each at
-    its defaults, with the arm's steps and seeds."""
+    """The jobs of each arm of ROBOT_ARM that --robot-arm names (all, if it names none): the
+    policy-gradient scripts and DQN on its grid, each at its defaults, with the arm's steps and seeds."""
     jobs = {}
-    for env_id, (steps, seeds, bins) in ROBOT_ARM.items():
+    for env_id in args.robot_arm or ROBOT_ARM:
+        steps, seeds, bins = ROBOT_ARM[env_id]
         jobs[env_id] = []
         for script in [*POLICY_GRADIENT, dqn]:
             script_parser = script.parser()
@@ -235,9 +237,9 @@ def build_parser() -> cli.ArgumentParser:
     parser.add_argument("--beyond-cartpole", action="store_true",
                         help="then run and draw the policy-gradient methods on "
                              f"{' and '.join(BEYOND_CARTPOLE)} (--seeds seeds each)")
-    parser.add_argument("--robot-arm", action="store_true",
+    parser.add_argument("--robot-arm", nargs="*", choices=list(ROBOT_ARM), default=None, metavar="ARM",
                         help="then run and draw the policy-gradient methods and DQN on MuJoCo's "
-                             f"{' and '.join(ROBOT_ARM)} (seeds: "
+                             f"{' and '.join(ROBOT_ARM)}, or on the arms named (seeds: "
                              f"{', '.join(f'{seeds} on {env}' for env, (_, seeds, _) in ROBOT_ARM.items())})")
     parser.add_argument("--skip-main", action="store_true",
                         help="leave out the main experiment "
@@ -310,7 +312,7 @@ def main() -> None:
             report_time("beyond-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
                         f"{' and '.join(BEYOND_CARTPOLE)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)
-    if status == 0 and args.robot_arm:
+    if status == 0 and args.robot_arm is not None:
         clock = now()
         arm_jobs = robot_arm_jobs(args)
         status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arm_jobs)
@@ -318,7 +320,7 @@ def main() -> None:
             arm_tables(args.results_dir, in_repo)
         if status == 0 and any(trained_since(job, clock) for jobs_of in arm_jobs.values() for job in jobs_of):
             report_time("arm-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
-                        f"{' and '.join(ROBOT_ARM)} trained and were drawn in "
+                        f"{' and '.join(arm_jobs)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)
     against = args.compare or (None if in_repo else COMMITTED)
     if status == 0 and against is not None:

@@ -157,3 +157,25 @@ def test_a_time_doc_that_cannot_take_the_line_stops_before_any_run(tmp_path, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert stop.value.code == 2 and len(err) == 1 and problem in err[0], err
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("named, arms", [([], {"Reacher-v5": 10, "Pusher-v5": 5}), (["Pusher-v5"], {"Pusher-v5": 5})])
+def test_the_arms_run_seven_methods_at_their_defaults_and_dqn_on_its_grid(tmp_path, named, arms):
+    """--robot-arm trains, on each arm it names (both when it names none), the six policy-gradient
+    methods and DQN with replay and a target network, each at its script's defaults, 1M steps a run,
+    seeds from 42 (10 on Reacher, 5 on Pusher); DQN on 5 values a torque on Reacher, 3 on Pusher."""
+    args = reproduce.build_parser().parse_args(["--results-dir", str(tmp_path), "--robot-arm", *named])
+    jobs = reproduce.robot_arm_jobs(args)
+    assert list(jobs) == list(arms)
+    methods = {"reinforce", "actor_critic", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo",
+               "dqn_replay_target"}
+    for env_id, seeds in arms.items():
+        by_method: dict[str, list[int]] = {}
+        for job in jobs[env_id]:
+            by_method.setdefault(job.algorithm, []).append(job.seed)
+            assert job.folder == tmp_path / env_id / job.algorithm and job.args.total_steps == 1_000_000
+            bins = {"Reacher-v5": 5, "Pusher-v5": 3}[env_id] if job.script == "dqn.py" else None
+            assert getattr(job.args, "action_bins", None) == bins
+            flags = [name for name, _ in getattr(reproduce, job.script[:-3]).parser().differing(job.args)]
+            assert set(flags) <= {"total_steps", "action_bins"}, (job.algorithm, flags)
+        assert by_method == {method: list(range(42, 42 + seeds)) for method in methods}, env_id
