@@ -159,7 +159,8 @@ def test_a_time_doc_that_cannot_take_the_line_stops_before_any_run(tmp_path, cap
     assert not (tmp_path / "runs").exists()
 
 
-@pytest.mark.parametrize("named, arms", [([], {"Reacher-v5": 10, "Pusher-v5": 5}), (["Pusher-v5"], {"Pusher-v5": 5})])
+@pytest.mark.parametrize("named, arms", [([], {"Reacher-v5": 10, "Pusher-v5": 5}),
+                                        (["Pusher-v5"], {"Pusher-v5": 5})])
 def test_the_arms_run_seven_methods_at_their_defaults_and_dqn_on_its_grid(tmp_path, named, arms):
     """--robot-arm trains, on each arm it names (both when it names none), the six policy-gradient
     methods and DQN with replay and a target network, each at its script's defaults, 1M steps a run,
