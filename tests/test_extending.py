@@ -24,7 +24,7 @@ def example() -> str:
 
 def test_the_example_trains_sweeps_and_plots_without_registration(tmp_path, monkeypatch, capsys):
     """The page's script in a folder, with sweep.py taken to be there too (in this process;
-    tests/test_documented_commands.py runs the page's commands, each a fresh process, in a copy of
+    tests/test_documented_commands.py runs the page's commands, each as python runs it, in a copy of
     the project): it trains, sweep.py finds it beside itself and sweeps it by name, and it is plotted."""
     (tmp_path / "reinforce_normalised.py").write_text(example())
     monkeypatch.chdir(tmp_path)  # runs/ is here
