@@ -1,6 +1,14 @@
 """``a2c.train``, but the worker process that trains seed 42 alone is killed in the middle of a
 message to its command: the first one of the kind that ``DIE_MID_SEND`` names (``progress`` or
-``end``), half written. A job's ``train`` for ``tests/test_crashes.py``, imported by the workers."""
+``end``), half written. A job's ``train`` for ``tests/test_crashes.py``, imported by the workers.
+
+A batch reports its progress at most five times a second, and once more as a run ends (after its
+JSON says how it ended): a run that ends within 0.2 s of its start, as a short one can on a fast
+idle core, sends its first progress message only then, and the kill would find it completed. So
+for ``progress`` this worker reports after every update: its first progress message goes out while
+its run trains, however fast the machine."""
+
+from lab.engine import reporting
 
 import os
 import pickle
@@ -25,4 +33,6 @@ def train(runs) -> None:
             send(self, buffer)
 
         connection.Connection._send_bytes = half_then_die
+        if kind == "progress":
+            reporting.ProgressReport.flush_if_due = reporting.ProgressReport.flush
     a2c.train(runs)

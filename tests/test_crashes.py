@@ -158,7 +158,7 @@ def test_a_worker_killed_in_the_middle_of_a_message_leaves_the_others_to_complet
     that its run completed), half of it sent, as a SIGKILL can land while a message is written (on
     a queue shared by the workers, with its lock held). The other worker's run completes, the
     command ends, and seed 42 is as its JSON says: interrupted (to resume) or completed."""
-    flags = ["--total-steps", "20000", "--runs", "2", "--workers", "2", "--checkpoint-every", "0.05",
+    flags = ["--total-steps", "2000", "--runs", "2", "--workers", "2", "--checkpoint-every", "0.05",
              "--eval-every", "0", "--final-eval-episodes", "0", "--results-dir", str(tmp_path), "--quiet"]
     code = ("import sys; sys.path.insert(0, 'tests'); from lab import launch; import a2c, dies_mid_send; "
             f"sys.exit(launch.run(dies_mid_send.train, a2c.parser(), {flags!r}))")
