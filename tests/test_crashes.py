@@ -1,6 +1,9 @@
 """Runs that lose at most a checkpoint's worth to a kill, a second command that never touches a live
 run, a second Ctrl-C, and faults while a run starts or finishes: through the command line, with
-real signals and real second processes."""
+real signals and real second processes. The commands that are signalled or killed are processes of
+their own; those that only resume what they left, or meet a damaged file, run in this process
+(``helpers.run_in_process``: what the script's ``__main__`` does), which spares an interpreter's
+start each."""
 
 from lab import engine
 
@@ -66,10 +69,12 @@ def uninterrupted(tmp_path_factory):
 
 
 @pytest.mark.parametrize("script", KILLABLE)
-def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script, uninterrupted):
-    """A batch of two runs interrupted together; the same command resumes both, and their rows are
-    those of runs never interrupted. DQN's replay buffers and target networks are restored too."""
-    script_file, _, name, steps = KILLABLE[script]
+def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, script, uninterrupted,
+                                                                     capsys):
+    """A batch of two runs interrupted together; the same command (run in this process) resumes
+    both, and their rows are those of runs never interrupted. DQN's replay buffers and target
+    networks are restored too."""
+    script_file, module, name, steps = KILLABLE[script]
     flags = [*steps, *BATCH]
     folder = tmp_path / "CartPole-v1" / name
     csvs = [folder / "seed_3.csv", folder / "seed_4.csv"]
@@ -86,8 +91,9 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, 
         assert int(rows[-1]["env_steps"]) == info["env_steps"] < int(steps[1])
         interrupted_at.append(len(rows))
     # the same command again continues from the last finished episodes ...
-    resumed = run_script(script_file, "--results-dir", str(tmp_path), "--quiet", *flags)
-    assert resumed.returncode == 0 and "resuming" in resumed.stderr
+    capsys.readouterr()
+    assert run_in_process(module, "--results-dir", str(tmp_path), "--quiet", *flags) == 0
+    assert "resuming" in capsys.readouterr().err
     for seed, episodes in zip((3, 4), interrupted_at, strict=True):
         info = read_json(folder / f"seed_{seed}.json")
         assert info["status"] == "completed" and info["resumed_at_episode"] == [episodes]
@@ -97,8 +103,10 @@ def test_sigint_keeps_finished_episodes_and_the_rerun_resumes_exactly(tmp_path, 
 
 
 @pytest.mark.parametrize("script", ["a2c", "dqn"])  # M = 3 stops at a group's end: the SIGINT test
-def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, script, uninterrupted):
-    script_file, _, name, steps = KILLABLE[script]
+def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, script, uninterrupted, capsys):
+    """The command killed; the same command (in this process) resumes its runs from their last
+    periodic checkpoints, to the rows of runs never interrupted."""
+    script_file, module, name, steps = KILLABLE[script]
     flags = [*steps, *BATCH, "--checkpoint-every", "0.05"]
     folder = tmp_path / "CartPole-v1" / name
     proc = start(script_file, tmp_path, *flags)
@@ -108,9 +116,10 @@ def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, scr
     for seed in (3, 4):  # what a killed process leaves: a run that says running, and a checkpoint
         assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
         assert (folder / f"seed_{seed}.ckpt").exists()
-    resumed = run_script(script_file, "--results-dir", str(tmp_path), "--quiet", *flags)
-    assert resumed.returncode == 0, resumed.stderr
-    assert resumed.stderr.count("left by a process that was killed") == 2, resumed.stderr
+    capsys.readouterr()
+    assert run_in_process(module, "--results-dir", str(tmp_path), "--quiet", *flags) == 0
+    resumed = capsys.readouterr().err
+    assert resumed.count("left by a process that was killed") == 2, resumed
     for seed in (3, 4):
         info = read_json(folder / f"seed_{seed}.json")
         assert info["status"] == "completed" and len(info["resumed_at_episode"]) == 1
@@ -138,7 +147,9 @@ def start_on_two_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[str], P
     return proc, flags, folder, pids
 
 
-def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path, uninterrupted):
+def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_path, uninterrupted, capsys):
+    """One worker killed: its run is left to resume, the other completes; the same command (in this
+    process, on two workers) resumes it to the rows of runs never interrupted."""
     proc, flags, folder, pids = start_on_two_workers(tmp_path)
     os.kill(pids[0], signal.SIGKILL)
     proc.wait(timeout=120)
@@ -147,8 +158,10 @@ def test_a_killed_worker_leaves_its_run_resumable_and_the_others_complete(tmp_pa
     assert "worker process died (exit code -9)" in stderr and "resumes it from its last checkpoint" in stderr
     statuses = sorted(read_json(folder / f"seed_{seed}.json")["status"] for seed in (3, 4))
     assert statuses == ["completed", "interrupted"]
-    again = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)
-    assert again.returncode == 0 and "resuming" in again.stderr, again.stderr
+    capsys.readouterr()
+    assert run_in_process(a2c, "--results-dir", str(tmp_path), "--quiet", *flags) == 0
+    again = capsys.readouterr().err
+    assert "resuming" in again, again
     assert rows_of(folder) == uninterrupted("a2c")
 
 
@@ -191,10 +204,10 @@ def dead(pid: int) -> bool:
         return True
 
 
-def test_a_killed_command_takes_its_workers_with_it_and_resumes_exactly(tmp_path, uninterrupted):
+def test_a_killed_command_takes_its_workers_with_it_and_resumes_exactly(tmp_path, uninterrupted, capsys):
     """SIGKILL of the command ends its workers at once: none writes on without the command's locks
     (a second command could take its runs). Each run is left as a killed command leaves it, running
-    with its checkpoint, and the same command resumes it."""
+    with its checkpoint, and the same command (in this process) resumes it."""
     proc, flags, folder, pids = start_on_two_workers(tmp_path)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
@@ -206,9 +219,10 @@ def test_a_killed_command_takes_its_workers_with_it_and_resumes_exactly(tmp_path
     for seed in (3, 4):  # no worker ended its run: it says running, as the command was killed
         assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
         assert (folder / f"seed_{seed}.ckpt").exists()
-    resumed = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)
-    assert resumed.returncode == 0, resumed.stderr
-    assert resumed.stderr.count("left by a process that was killed") == 2, resumed.stderr
+    capsys.readouterr()
+    assert run_in_process(a2c, "--results-dir", str(tmp_path), "--quiet", *flags) == 0
+    resumed = capsys.readouterr().err
+    assert resumed.count("left by a process that was killed") == 2, resumed
     assert rows_of(folder) == uninterrupted("a2c")
 
 
@@ -257,7 +271,7 @@ def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
         assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
 
 
-def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path):
+def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path, capsys):
     """Seed 42's checkpoint is garbage, seed 43's is cut short, seed 44's is fine: the first two fail,
     each with a line naming its file, and the third resumes and completes."""
     flags = ["--total-steps", "2000", "--runs", "3", "--results-dir", str(tmp_path), "--quiet"]
@@ -267,9 +281,10 @@ def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path):
     garbage, cut = jobs[0].files.checkpoint, jobs[1].files.checkpoint
     garbage.write_bytes(b"not a checkpoint")
     cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
-    result = run_script("a2c.py", *flags)
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert run_in_process(a2c, *flags) == 1  # an exception that escaped would fail the test here
+    stderr = capsys.readouterr().err
+    lines = stderr.strip().splitlines()
+    assert "Traceback" not in stderr, stderr
     failed = [line for line in lines if "failed" in line]
     assert len(failed) == 2, lines
     for job, checkpoint, line in zip(jobs, (garbage, cut), failed, strict=False):
@@ -279,7 +294,7 @@ def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path):
     assert read_json(jobs[2].files.json)["status"] == "completed"
 
 
-def test_a_checkpoint_that_does_not_fit_fails_its_run_alone_with_one_line(tmp_path):
+def test_a_checkpoint_that_does_not_fit_fails_its_run_alone_with_one_line(tmp_path, capsys):
     """Of six runs' checkpoints, one is garbage, one lacks the critic, one has counters of the wrong
     kind, one is of an unknown format and one has none; the sixth is fine. The first five fail, each
     with one line naming its checkpoint and what is wrong (no exception's name); the sixth resumes
@@ -297,10 +312,11 @@ def test_a_checkpoint_that_does_not_fit_fails_its_run_alone_with_one_line(tmp_pa
         state = torch.load(job.files.checkpoint)
         damage(state)
         torch.save(state, job.files.checkpoint)
-    result = run_script("a2c.py", *flags)
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
-    failed = [line for line in result.stderr.strip().splitlines() if "failed" in line]
-    assert len(failed) == 5, result.stderr
+    assert run_in_process(a2c, *flags) == 1
+    stderr = capsys.readouterr().err
+    assert "Traceback" not in stderr, stderr
+    failed = [line for line in stderr.strip().splitlines() if "failed" in line]
+    assert len(failed) == 5, stderr
     reasons = ["it is damaged or not a checkpoint", "its piece 'learned' does not fit this run (no 'value')",
                "its piece 'ledger' does not fit this run",
                "it is in checkpoint format 99, this code reads format 1",
@@ -313,15 +329,15 @@ def test_a_checkpoint_that_does_not_fit_fails_its_run_alone_with_one_line(tmp_pa
     assert read_json(jobs[5].files.json)["status"] == "completed"
 
 
-def test_a_full_disk_at_start_leaves_no_run_saying_running(tmp_path):
+def test_a_full_disk_at_start_leaves_no_run_saying_running(tmp_path, capsys):
     folder = tmp_path / "CartPole-v1" / "a2c-total_steps=2000"
     folder.mkdir(parents=True)
     (folder / "seed_42.json.tmp").symlink_to("/dev/full")  # every write to it: no space left
-    result = run_script("a2c.py", "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
-                        "--quiet")
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
-    assert "seed_42.json.tmp: No space left on device" in result.stderr
+    assert run_in_process(a2c, "--total-steps", "2000", "--runs", "1", "--results-dir", str(tmp_path),
+                          "--quiet") == 1
+    stderr = capsys.readouterr().err
+    assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert "seed_42.json.tmp: No space left on device" in stderr
     assert not (folder / "seed_42.json").exists()
 
 
