@@ -7,8 +7,9 @@ import sys
 import time
 
 import pytest
-from helpers import ROOT, read_json, read_rows, run_script, without_wall_time
+from helpers import ROOT, read_json, read_rows, run_in_process, without_wall_time
 
+import a2c_entropy
 import sweep
 
 GRID = ["a2c_entropy", "--grid", "entropy_coef=0,0.1", "--runs", "2", "--total-steps", "2000", "--quiet"]
@@ -25,9 +26,9 @@ def sweep_rows(results) -> dict:
 
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
+    """The sweep ``GRID`` on two worker processes (sweep.py's in this process)."""
     results = tmp_path_factory.mktemp("local")
-    result = run_script("sweep.py", *GRID, "--results-dir", str(results), "--workers", "2")
-    assert result.returncode == 0, result.stderr
+    assert sweep.main([*GRID, "--results-dir", str(results), "--workers", "2"]) == 0
     return results
 
 
@@ -43,18 +44,19 @@ def test_a_local_sweep_writes_ordinary_runs_of_each_setting(local_sweep, tmp_pat
     rows = sweep_rows(local_sweep)
     assert rows[SETTINGS[0], 42] != rows[SETTINGS[1], 42]  # the bonus changes the updates
     # a setting's run is the run of the script with that flag
-    direct = run_script("a2c_entropy.py", "--entropy-coef", "0.1", "--total-steps", "2000", "--runs", "1",
-                        "--results-dir", str(tmp_path), "--quiet")
-    assert direct.returncode == 0, direct.stderr
+    assert run_in_process(a2c_entropy, "--entropy-coef", "0.1", "--total-steps", "2000", "--runs", "1",
+                          "--results-dir", str(tmp_path), "--quiet") == 0
     direct = tmp_path / "CartPole-v1" / "a2c_entropy-entropy_coef=0.1,total_steps=2000" / "seed_42.csv"
     direct_rows = without_wall_time(read_rows(direct))
     assert direct_rows == rows[SETTINGS[1], 42]
 
 
-def test_the_same_sweep_again_skips_its_completed_runs(local_sweep):
+def test_the_same_sweep_again_skips_its_completed_runs(local_sweep, capsys):
     before = sweep_rows(local_sweep)
-    again = run_script("sweep.py", *GRID, "--results-dir", str(local_sweep))
-    assert again.returncode == 0 and "4 runs already completed" in again.stderr, again.stderr
+    capsys.readouterr()
+    assert sweep.main([*GRID, "--results-dir", str(local_sweep)]) == 0
+    stderr = capsys.readouterr().err
+    assert "4 runs already completed" in stderr, stderr
     assert sweep_rows(local_sweep) == before
 
 
@@ -94,7 +96,7 @@ def ray_cluster(tmp_path_factory):
     cluster.shutdown()
 
 
-def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path, ray_cluster):
+def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path, ray_cluster, capsys):
     cluster, _, node = ray_cluster  # node: the Ray tasks' temporary folders, where runs write until they end
     flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "12000", "--quiet"]
     command = [sys.executable, str(ROOT / "sweep.py"), *flags, "--ray", cluster.address,
@@ -111,18 +113,23 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
     stderr = proc.stderr.read()
     assert proc.returncode == 130, stderr
     root = tmp_path / "ray" / "sweeps" / "a2c-total_steps=12000-n_step" / "CartPole-v1"
+    interrupted_at = {}
     for setting in ("n_step=1", "n_step=5"):
         info = read_json(root / setting / "seed_42.json")
+        interrupted_at[setting] = info["episodes"]
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         rows = read_rows(root / setting / "seed_42.csv")
         assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 12000
-    # the same command resumes on Ray; the rows are those of a local sweep never interrupted
-    resumed = run_script("sweep.py", *flags, "--ray", cluster.address, "--results-dir", str(tmp_path / "ray"),
-                         timeout=600)
-    assert resumed.returncode == 0 and "resuming" in resumed.stderr, resumed.stderr
+    # the same command (here, in this process) resumes on Ray; the rows are those of a local sweep
+    # never interrupted
+    capsys.readouterr()
+    assert sweep.main([*flags, "--ray", cluster.address, "--results-dir", str(tmp_path / "ray")]) == 0
+    resumed = capsys.readouterr().err
+    assert "resuming" in resumed, resumed
     assert sweep.main([*flags, "--results-dir", str(tmp_path / "local"), "--workers", "1"]) == 0
     for setting in ("n_step=1", "n_step=5"):
-        assert read_json(root / setting / "seed_42.json")["status"] == "completed"
+        info = read_json(root / setting / "seed_42.json")  # resumed where it stopped, not begun again
+        assert info["status"] == "completed" and info["resumed_at_episode"] == [interrupted_at[setting]]
         assert not (root / setting / "seed_42.ckpt").exists()
         local = tmp_path / "local" / "sweeps" / root.parent.name / "CartPole-v1" / setting / "seed_42.csv"
         ray_rows = read_rows(root / setting / "seed_42.csv")
@@ -131,15 +138,12 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
 
 def test_ppos_rollouts_on_ray_give_the_local_rows(tmp_path, ray_cluster):
     """PPO's runs step in rollouts, each environment of a run seeded from its own stream: on Ray's
-    workers their rows are those of the same sweep run locally."""
+    workers their rows are those of the same sweep run locally (both sweeps in this process)."""
     cluster, _, _ = ray_cluster
     flags = ["ppo", "--grid", "clip_coef=0.1,0.3", "--runs", "2", "--total-steps", "1024",
              "--eval-every", "0", "--final-eval-episodes", "0", "--quiet"]
     assert sweep.main([*flags, "--results-dir", str(tmp_path / "local"), "--workers", "1"]) == 0
-    ray = subprocess.run([sys.executable, str(ROOT / "sweep.py"), *flags, "--ray", cluster.address,
-                          "--results-dir", str(tmp_path / "ray")], cwd=ROOT, capture_output=True, text=True,
-                         timeout=300)
-    assert ray.returncode == 0, ray.stderr
+    assert sweep.main([*flags, "--ray", cluster.address, "--results-dir", str(tmp_path / "ray")]) == 0
     name = "ppo-eval_every=0,final_eval_episodes=0,total_steps=1024-clip_coef"
     for setting in ("clip_coef=0.1", "clip_coef=0.3"):
         for seed in (42, 43):
