@@ -18,7 +18,8 @@ import pytest
 STARTED = time.monotonic()
 COMMITTED = Path(__file__).resolve().parent.parent / "results"  # the committed runs: only read
 # the longest modules (pytest --durations), first: pytest-xdist hands whole modules to its workers
-# in this order, so that they finish together rather than one waiting on a long module dealt last
+# in this order (pyproject's --no-loadscope-reorder), so that they finish together rather than one
+# waiting on a long module dealt last
 LONGEST_FIRST = ("test_documented_commands", "test_crashes", "test_sweep", "test_quickstart",
                  "test_evaluation", "test_continuous", "test_extending", "test_results")
 
