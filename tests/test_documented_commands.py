@@ -88,6 +88,7 @@ def run_here(command: str, folder: Path) -> subprocess.CompletedProcess:
     module = words[2] if words[1] == "-m" else None
     argv = words[2:] if module else words[1:]
     saved = sys.argv, sys.path[:], set(sys.modules), Path.cwd()
+    imported = sys.modules.pop(module, None) if module else None  # python -m imports it afresh
     out, err = io.StringIO(), io.StringIO()
     try:
         os.chdir(folder)
@@ -107,6 +108,8 @@ def run_here(command: str, folder: Path) -> subprocess.CompletedProcess:
     finally:
         sys.argv, sys.path[:] = saved[0], saved[1]
         os.chdir(saved[3])
+        if imported is not None:
+            sys.modules[module] = imported
         for name in set(sys.modules) - saved[2]:  # what it imported from the copy, forgotten
             if Path(getattr(sys.modules[name], "__file__", None) or "/").is_relative_to(folder):
                 del sys.modules[name]
