@@ -8,6 +8,7 @@ Figure 2 with their seeds, then the figures and the summary, and a verdict again
     python reproduce.py --ablations           # and then the ablation sweeps
     python reproduce.py --beyond-cartpole     # and the policy-gradient methods on Acrobot and Pendulum
     python reproduce.py --robot-arm --skip-main   # MuJoCo's arms: policy gradients against DQN's grid
+    python reproduce.py --robot-arm Reacher-v5 --skip-main   # one of them
     python reproduce.py --results-dir results --seeds 20 --ablations --force   # regenerate results/
 
 Every run is an ordinary run of its script with the report's defaults (the same files, the same
@@ -31,7 +32,8 @@ KEEPS_ITS_OWN), and draws each environment's figures.
 --robot-arm runs the report's closing claim on MuJoCo's arms (ROBOT_ARM): the six policy-gradient
 scripts and DQN on a grid of --action-bins values a torque, at each script's defaults, 10 seeds on
 Reacher-v5 and 5 on Pusher-v5, 1M steps a run (docs/beyond-cartpole.md says why), then draws each
-arm's figures and claims.
+arm's figures and claims, each policy-gradient method against DQN on each arm beside the same
+pair on CartPole-v1, and PPO's returns beside CleanRL's published ones (lab.analysis.arms).
 
 A reproduction elsewhere than results/ ends with a verdict per method against the committed runs
 (python -m lab.analysis.compare): identical rows, or final returns that agree statistically, or that
@@ -39,7 +41,7 @@ differ.
 """
 
 from lab import cli, launch, numerics  # first: importing lab pins torch's and NumPy's code paths
-from lab.analysis import compare
+from lab.analysis import arms, compare
 from lab.analysis.readme import replace_block
 from lab.defaults import DEFAULT_RESULTS
 from lab.files.writing import now
@@ -181,10 +183,11 @@ def beyond_cartpole_jobs(args) -> dict[str, list]:
 
 
 def robot_arm_jobs(args) -> dict[str, list]:
-    """The jobs of each arm of ROBOT_ARM: the policy-gradient scripts and DQN on its grid, each at
-    its defaults, with the arm's steps and seeds."""
+    """The jobs of each arm of ROBOT_ARM that --robot-arm names (all, if it names none): the
+    policy-gradient scripts and DQN on its grid, each at its defaults, with the arm's steps and seeds."""
     jobs = {}
-    for env_id, (steps, seeds, bins) in ROBOT_ARM.items():
+    for env_id in args.robot_arm or ROBOT_ARM:
+        steps, seeds, bins = ROBOT_ARM[env_id]
         jobs[env_id] = []
         for script in [*POLICY_GRADIENT, dqn]:
             script_parser = script.parser()
@@ -207,6 +210,17 @@ def run_beyond_cartpole(args, parser, readme: list[str], jobs: dict[str, list]) 
     return status
 
 
+def arm_tables(results_dir: Path, in_repo: bool) -> None:
+    """The arms' claims against DQN beside CartPole's, and PPO's returns beside the published ones
+    (``lab.analysis.arms``): into docs/beyond-cartpole.md's blocks for this project's results/,
+    else printed."""
+    if in_repo:
+        arms.write_blocks(results_dir, BEYOND_PAGE, list(ROBOT_ARM))
+    else:
+        against = arms.against_dqn(results_dir, list(ROBOT_ARM))
+        print(f"{arms.claims_table(against)}\n\n{arms.ppo_table(results_dir, list(ROBOT_ARM))}")
+
+
 def build_parser() -> cli.ArgumentParser:
     """The command line of reproduce.py."""
     parser = cli.ArgumentParser(prog="reproduce.py", description=__doc__)
@@ -223,9 +237,9 @@ def build_parser() -> cli.ArgumentParser:
     parser.add_argument("--beyond-cartpole", action="store_true",
                         help="then run and draw the policy-gradient methods on "
                              f"{' and '.join(BEYOND_CARTPOLE)} (--seeds seeds each)")
-    parser.add_argument("--robot-arm", action="store_true",
+    parser.add_argument("--robot-arm", nargs="*", choices=list(ROBOT_ARM), default=None, metavar="ARM",
                         help="then run and draw the policy-gradient methods and DQN on MuJoCo's "
-                             f"{' and '.join(ROBOT_ARM)} (seeds: "
+                             f"{' and '.join(ROBOT_ARM)}, or on the arms named (seeds: "
                              f"{', '.join(f'{seeds} on {env}' for env, (_, seeds, _) in ROBOT_ARM.items())})")
     parser.add_argument("--skip-main", action="store_true",
                         help="leave out the main experiment "
@@ -298,13 +312,15 @@ def main() -> None:
             report_time("beyond-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
                         f"{' and '.join(BEYOND_CARTPOLE)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)
-    if status == 0 and args.robot_arm:
+    if status == 0 and args.robot_arm is not None:
         clock = now()
-        arms = robot_arm_jobs(args)
-        status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arms)
-        if status == 0 and any(trained_since(job, clock) for env_jobs in arms.values() for job in env_jobs):
+        arm_jobs = robot_arm_jobs(args)
+        status = run_beyond_cartpole(args, parser, readme(BEYOND_PAGE), arm_jobs)
+        if status == 0:
+            arm_tables(args.results_dir, in_repo)
+        if status == 0 and any(trained_since(job, clock) for jobs_of in arm_jobs.values() for job in jobs_of):
             report_time("arm-time", f"{numerics.cpu_model()}, {args.workers} workers: the runs on "
-                        f"{' and '.join(ROBOT_ARM)} trained and were drawn in "
+                        f"{' and '.join(arm_jobs)} trained and were drawn in "
                         f"{minutes(seconds_since(clock))}.", in_repo)
     against = args.compare or (None if in_repo else COMMITTED)
     if status == 0 and against is not None:
