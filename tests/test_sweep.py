@@ -98,28 +98,30 @@ def ray_cluster(tmp_path_factory):
 
 def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path, ray_cluster, capsys):
     cluster, _, node = ray_cluster  # node: the Ray tasks' temporary folders, where runs write until they end
-    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "12000", "--quiet"]
+    # 30,000 steps, interrupted after 20 episodes (a few hundred steps): the SIGINT lands long before
+    # the end even on an idle core, where 12,000 steps once ended before it
+    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "30000", "--quiet"]
     command = [sys.executable, str(ROOT / "sweep.py"), *flags, "--ray", cluster.address,
                "--results-dir", str(tmp_path / "ray")]
     proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         csvs = list(node.glob("*/CartPole-v1/*/seed_42.csv"))
-        if len(csvs) == 2 and all(p.read_text().count("\n") > 100 for p in csvs):
+        if len(csvs) == 2 and all(p.read_text().count("\n") > 20 for p in csvs):
             break
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
     stderr = proc.stderr.read()
     assert proc.returncode == 130, stderr
-    root = tmp_path / "ray" / "sweeps" / "a2c-total_steps=12000-n_step" / "CartPole-v1"
+    root = tmp_path / "ray" / "sweeps" / "a2c-total_steps=30000-n_step" / "CartPole-v1"
     interrupted_at = {}
     for setting in ("n_step=1", "n_step=5"):
         info = read_json(root / setting / "seed_42.json")
         interrupted_at[setting] = info["episodes"]
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         rows = read_rows(root / setting / "seed_42.csv")
-        assert len(rows) == info["episodes"] > 100 and int(rows[-1]["env_steps"]) < 12000
+        assert len(rows) == info["episodes"] > 20 and int(rows[-1]["env_steps"]) < 30000
     # the same command (here, in this process) resumes on Ray; the rows are those of a local sweep
     # never interrupted
     capsys.readouterr()
