@@ -68,6 +68,11 @@ def beyond_cartpole(args) -> dict[str, tuple[list, set[str]]]:  # each environme
     return {env_id: (jobs, methods) for env_id, jobs in reproduce.beyond_cartpole_jobs(args).items()}
 
 
+def robot_arm(args) -> dict[str, tuple[list, set[str]]]:  # each arm's methods, DQN on its grid among them
+    methods = {script.__name__ for script in reproduce.POLICY_GRADIENT} | {"dqn_replay_target"}
+    return {env_id: (jobs, methods) for env_id, jobs in reproduce.robot_arm_jobs(args).items()}
+
+
 def ablations(args) -> dict[str, tuple[list, set[str]]]:
     parts = {}
     for argv in reproduce.ablation_commands(args, reproduce.main_flags(args)):
@@ -87,11 +92,13 @@ def runs_folders(root: Path) -> set[str]:
 COMMITTED = {  # where each part's committed runs are, under results/
     "main_experiment": ["CartPole-v1"],
     "beyond_cartpole": list(reproduce.BEYOND_CARTPOLE),
+    "robot_arm": ["Reacher-v5"],  # Pusher-v5's runs are not all committed yet
     "ablations": [f"sweeps/{name}/CartPole-v1" for name in runs_folders(ROOT / "results" / "sweeps")],
 }
 
 
-@pytest.mark.parametrize("part", [main_experiment, beyond_cartpole, ablations], ids=lambda f: f.__name__)
+@pytest.mark.parametrize("part", [main_experiment, beyond_cartpole, robot_arm, ablations],
+                         ids=lambda f: f.__name__)
 def test_reproduce_writes_the_committed_layout_whatever_its_flags(tmp_path, part):
     """The committed runs are results/<env-id>/<method>/seed_N.* and
     results/sweeps/<name>/CartPole-v1/<setting>/seed_N.*: reproduce.py writes there (a quick

@@ -330,7 +330,48 @@ def run_columns(name: str, column: str) -> list[np.ndarray]:
     return out
 
 
+def reacher(name: str) -> loading.AlgorithmRuns:
+    return beyond("Reacher-v5", name)
+
+
+def arm_readings(env_id: str) -> dict[str, str]:
+    """The readings of the table of the closing claim on ``env_id``: X's label -> reading."""
+    return {row[0].split(" > ")[0]: row[4] for row in arm_rows() if row[1] == env_id}
+
+
 CLAIMS = [  # (what a page says, whether the runs say it)
+    ("The report's claim is not borne out on Reacher: no\npolicy-gradient method ends above DQN on its "
+     "5 x 5 grid",
+     lambda: "supported" not in arm_readings("Reacher-v5").values()
+     and reproduce().ROBOT_ARM["Reacher-v5"][2] == 5
+     and configured("Reacher-v5", "dqn_replay_target", "action_bins") == {5}),
+    ("REINFORCE, AC, A2C with adaptive entropy and PPO against DQN contradicted, A2C and A2C with "
+     "entropy\nnot shown",
+     lambda: arm_readings("Reacher-v5") == {
+         "REINFORCE": "contradicted", "AC": "contradicted", "A2C": "not shown",
+         "A2C with entropy": "not shown",
+         "A2C with adaptive entropy": "contradicted", "PPO": "contradicted"}),
+    ("DQN's greedy evaluations are the best of the seven, every one of its 10 runs\nbetween -7.7 and "
+     "-5.6",
+     lambda: len(evaluations(reacher("dqn_replay_target"))) == 10
+     and [round(float(f(evaluations(reacher("dqn_replay_target")))), 1)
+          for f in (np.min, np.max)] == [-7.7, -5.6]
+     and all(evaluations(reacher(m)).mean() < evaluations(reacher("dqn_replay_target")).mean()
+             for m in ("reinforce", "actor_critic", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo"))),
+    ("all 20 of their runs end below -12 over their last 100\ntraining episodes",
+     lambda: [int((finals(reacher(m)) < -12).sum()) for m in ("reinforce", "actor_critic")] == [10, 10]),
+    ("A2C, A2C with entropy and PPO end level with DQN (-9.2 to -8.5 while they\ntrain)",
+     lambda: [f(round(float(finals(reacher(m)).mean()), 1) for m in ("a2c", "a2c_entropy", "ppo",
+                                                                  "dqn_replay_target"))
+              for f in (min, max)] == [-9.2, -8.5]),
+    ("A2C with adaptive entropy trains at -25.7 but evaluates at -8.4 greedy",
+     lambda: round(float(finals(reacher("a2c_adaptive_entropy")).mean()), 1) == -25.7
+     and round(float(evaluations(reacher("a2c_adaptive_entropy")).mean()), 1) == -8.4),
+    ("No run of any\nmethod reaches gymnasium's threshold of -3.75 in 1M steps",
+     lambda: __import__("gymnasium").spec("Reacher-v5").reward_threshold == -3.75
+     and all(max(np.convolve(r.returns, np.ones(100) / 100, "valid").max() for r in reacher(m).runs) < -3.75
+             for m in ("reinforce", "actor_critic", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo",
+                       "dqn_replay_target"))),
     # the README's summary
     ("**At 20 seeds one of the report's orderings of the policy-gradient methods is supported, A2C >\n"
      "  AC**, and AC > REINFORCE is contradicted: REINFORCE ends above AC in nearly every pair. A2C with\n"
