@@ -163,6 +163,15 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     return 0
 
 
+def method_jobs(script, argv: list[str]) -> list:
+    """The jobs of ``script`` run with ``argv``, in its method's folder whatever the flags (the
+    committed layout: <env-id>/<method>/, not the folder the flags that differ would name)."""
+    script_parser = script.parser()
+    script_args = script_parser.parse_args(argv)
+    identity = Identity(script_parser.results_name(script_args))
+    return script_parser.jobs(script.train, script_args, identity=identity)
+
+
 def beyond_cartpole_jobs(args) -> dict[str, list]:
     """The jobs of each environment beyond CartPole: the policy-gradient scripts, --seeds seeds."""
     jobs = {}
@@ -173,12 +182,10 @@ def beyond_cartpole_jobs(args) -> dict[str, list]:
             kept = KEEPS_ITS_OWN.get(script.__name__, ())
             known = [item for flag, value in extra.items() if script_parser.takes(flag) and flag not in kept
                      for item in (flag, value)]
-            script_args = script_parser.parse_args([
+            # the environment's flags for every method: a folder per method, as on CartPole
+            jobs[env_id] += method_jobs(script, [
                 "--env-id", env_id, "--total-steps", str(steps), "--runs", str(args.seeds), "--seed",
                 str(args.seed), *running_flags(args), *known])
-            # the environment's flags for every method: a folder per method, as on CartPole
-            jobs[env_id] += script_parser.jobs(script.train, script_args,
-                                               identity=Identity(script_parser.results_name(script_args)))
     return jobs
 
 
@@ -190,13 +197,10 @@ def robot_arm_jobs(args) -> dict[str, list]:
         steps, seeds, bins = ROBOT_ARM[env_id]
         jobs[env_id] = []
         for script in [*POLICY_GRADIENT, dqn]:
-            script_parser = script.parser()
             grid = ["--action-bins", str(bins)] if script is dqn else []
-            script_args = script_parser.parse_args([
+            jobs[env_id] += method_jobs(script, [
                 "--env-id", env_id, "--total-steps", str(steps), "--runs", str(seeds), "--seed",
                 str(args.seed), *running_flags(args), *grid])
-            jobs[env_id] += script_parser.jobs(script.train, script_args,
-                                               identity=Identity(script_parser.results_name(script_args)))
     return jobs
 
 
@@ -266,11 +270,8 @@ def main_jobs(args) -> list:
     """The jobs of the main experiment: each method of EXPERIMENTS, --seeds seeds."""
     jobs = []
     for script, extra in EXPERIMENTS:
-        script_parser = script.parser()
-        script_args = script_parser.parse_args([*main_flags(args), "--runs", str(args.seeds), *extra])
         # one folder per method, whatever --total-steps: the report's layout, and the committed one
-        jobs += script_parser.jobs(script.train, script_args,
-                                  identity=Identity(script_parser.results_name(script_args)))
+        jobs += method_jobs(script, [*main_flags(args), "--runs", str(args.seeds), *extra])
     return jobs
 
 
