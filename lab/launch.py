@@ -78,13 +78,16 @@ def launch(jobs: list[Job], args: argparse.Namespace, parser: argparse.ArgumentP
 
 
 def execute(todo: list[Job], args: argparse.Namespace, runner: JobRunner | None) -> int:
-    """Run the planned jobs behind the signal handlers; the exit status."""
+    """Run the planned jobs behind the signal handlers; the exit status. Once a signal has stopped
+    the runs, the handlers stay for the rest of the process: a second Ctrl-C while the command
+    prints its lines and exits must not kill it (status -2 instead of 130, a traceback maybe)."""
     stop = StopFlag()
     stop.install()
     try:
         outcomes = run_jobs(todo, args.workers, args.quiet, stop) if runner is None else runner(todo, stop)
     finally:
-        stop.restore()
+        if stop.signal is None:
+            stop.restore()
     return summarize(todo, outcomes, signum=stop.signal)
 
 

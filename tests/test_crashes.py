@@ -5,8 +5,9 @@ their own; those that only resume what they left, or meet a damaged file, run in
 (``helpers.run_in_process``: what the script's ``__main__`` does), which spares an interpreter's
 start each."""
 
-from lab import engine
+from lab import engine, launch
 
+import argparse
 import os
 import signal
 import subprocess
@@ -269,6 +270,25 @@ def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
         assert csv.read_text().endswith("\n")
         rows = read_rows(csv)  # it ended within an episode: the JSON counts the rows before it
         assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
+
+
+def test_a_ctrl_c_while_a_stopped_command_ends_does_not_kill_it():
+    """The runs stopped at the first Ctrl-C, and the command is printing its lines and exiting when
+    the second comes: it must still end with 130, not die of the signal. (CI once caught the second
+    Ctrl-C of the test above in that window.) The signal is sent to this process; the handler it had
+    stands in for Python's default, which would end it."""
+    killed = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: killed.append(signum))
+    try:
+        def runner(todo, stop):
+            os.kill(os.getpid(), signal.SIGINT)  # the first Ctrl-C: the runs stop at once
+            return []
+        status = launch.execute([], argparse.Namespace(), runner)
+        os.kill(os.getpid(), signal.SIGINT)  # the second, while the command ends
+        time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert status == 130 and killed == []
 
 
 def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path, capsys):
