@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from helpers import folder_of, read_json, read_rows, run_in_process, run_script, without_wall_time
+from helpers import folder_of, read_json, read_rows, run_in_process, without_wall_time
 
 import a2c
 
@@ -124,7 +124,8 @@ def interrupted_batch(tmp_path: Path, updates: int) -> list:
 
 
 @pytest.mark.parametrize("damage", ["cut", "torn", "edited"])
-def test_a_csv_that_does_not_hold_its_checkpoint_rows_fails_its_resume_with_one_line(tmp_path, damage):
+def test_a_csv_that_does_not_hold_its_checkpoint_rows_fails_its_resume_with_one_line(
+        tmp_path, capsys, damage):
     """Seed 42's CSV lost rows its checkpoint counts (cut to 10 rows; its last row without its end)
     or its last row is not the checkpoint's episode (its env steps edited): resuming it would leave
     a gap or a broken row, so it fails, with one line naming the CSV and what is missing; seed 43
@@ -142,18 +143,20 @@ def test_a_csv_that_does_not_hold_its_checkpoint_rows_fails_its_resume_with_one_
     else:
         lines[-1] = lines[-1].replace(f"{episodes},{env_steps},", f"{episodes},{env_steps - 1},", 1)
     csv.write_text("".join(lines))
-    result = run_script("a2c.py", "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
-                        "--quiet")
-    failed = [line for line in result.stderr.splitlines() if "failed" in line]
-    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    capsys.readouterr()
+    status = run_in_process(a2c, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
+                            "--quiet")  # an exception that escaped would fail the test here
+    stderr = capsys.readouterr().err
+    failed = [line for line in stderr.splitlines() if "failed" in line]
+    assert status == 1 and "Traceback" not in stderr, stderr
     missing = {"cut": f"{csv} has 10 whole rows, its run's checkpoint counts {episodes}",
                "torn": f"{csv} has {episodes - 1} whole rows, its run's checkpoint counts {episodes}",
                "edited": f"row {episodes} of {csv} is episode {episodes} at env step {env_steps - 1}, its "
                          f"run's checkpoint was saved after episode {episodes} at env step {env_steps}"}
     missing = missing[damage]
     label = csv.parent.name  # the folder its flags name: a2c-total_steps=3000
-    assert len(failed) == 1, result.stderr
-    assert f"{label} seed 42: failed: cannot resume: {missing}" in failed[0], result.stderr
+    assert len(failed) == 1, stderr
+    assert f"{label} seed 42: failed: cannot resume: {missing}" in failed[0], stderr
     assert read_json(jobs[0].files.json)["status"] == "interrupted"  # to resume once the CSV is mended
     assert read_json(jobs[1].files.json)["status"] == "completed"
 
