@@ -122,6 +122,13 @@ def _dense(x: np.ndarray, w: np.ndarray, b: np.ndarray, narrowing: bool,
     return y
 
 
+def compiled_here() -> list[str]:
+    """The loops this process compiled instead of loading them from numba's cache (``cache=True``,
+    in lab/__pycache__, valid on any machine: numba keys it by the source's content and the pinned
+    target). Empty once the cache holds them, on a Ray node too, which gets it with the project."""
+    return sorted(f.__name__ for f in (_wide, _narrow, _one_row, _dense) if f.stats.cache_misses)
+
+
 def _contiguous(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float32)
 

@@ -120,6 +120,7 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         info = read_json(root / setting / "seed_42.json")
         interrupted_at[setting] = info["episodes"]
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
+        assert info["numerics"]["kernels_compiled"] == []  # from the cache shipped with the project
         rows = read_rows(root / setting / "seed_42.csv")
         assert len(rows) == info["episodes"] > 20 and int(rows[-1]["env_steps"]) < 30000
     # the same command (here, in this process) resumes on Ray; the rows are those of a local sweep
@@ -152,6 +153,11 @@ def test_ppos_rollouts_on_ray_give_the_local_rows(tmp_path, ray_cluster):
             rows = [without_wall_time(read_rows(tmp_path / where / "sweeps" / name / "CartPole-v1" / setting
                                                 / f"seed_{seed}.csv")) for where in ("local", "ray")]
             assert rows[0] == rows[1] and len(rows[0]) > 10
+            # the task loaded the kernels from numba's cache, shipped with the project, not compiling
+            # them again on its node
+            info = read_json(tmp_path / "ray" / "sweeps" / name / "CartPole-v1" / setting
+                             / f"seed_{seed}.json")
+            assert info["numerics"]["kernels_compiled"] == []
 
 
 def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_path, ray_cluster):
@@ -180,6 +186,7 @@ def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_p
             assert info["config"]["results_dir"] == str(tmp_path / "ray" / "sweeps" / name)
             numerics = info["numerics"]  # the Ray task's process was pinned too, through its runtime env
             assert numerics["pinned"] and numerics["loaded_before_pinning"] == []
+            assert numerics["kernels_compiled"] == []  # loaded from the cache shipped with the project
             assert (numerics["torch_capability"], numerics["mkl_branch"], numerics["openblas_core"]) == \
                 ("AVX2", "COMPATIBLE", "Nehalem")
             assert without_wall_time(read_rows(root / setting / f"seed_{seed}.csv")) == \

@@ -14,9 +14,11 @@ from lab.running.signals import StopFlag
 from lab.running.workers import Outcome
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
+import os
 import socket
 import tempfile
 import time
@@ -25,6 +27,42 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]  # the project's folder: shipped to the nodes
 TASK_RETRIES = 3  # Ray reruns a task whose node or worker died this many times
 RAY_MISSING = "--ray needs Ray, which is not installed: pip install -r requirements-ray.txt"
+
+
+KERNEL_CACHE = "lab/__pycache__/kernels.*.nb[ic]"  # numba's cache of lab/kernels.py's loops
+# Ray's own switches for what it ships: by default it drops what .gitignore lists, and __pycache__
+# whole; here shipped_excludes() says all of it (ray_constants, Ray 2.60)
+RAY_PACKAGING = {"RAY_RUNTIME_ENV_IGNORE_GITIGNORE": "1", "RAY_OVERRIDE_RUNTIME_ENV_DEFAULT_EXCLUDES": ".git"}
+
+
+def shipped_excludes() -> list[str]:
+    """What Ray leaves out of the project's folder when it ships it to the nodes (gitignore
+    patterns, under ``RAY_PACKAGING``): what .gitignore lists, the runs, the checkpoints, git's
+    folder and virtual environments, but for numba's cache of the kernels (``KERNEL_CACHE``). Shipped,
+    it spares every task's process compiling the kernels again on its node (seconds each): numba
+    keys its cache by the source's content and the pinned target (``lab.numerics``), so the loops
+    compiled here are those a node would compile."""
+    ignored = [line.strip() for line in (ROOT / ".gitignore").read_text().splitlines()
+               if line.strip() and not line.startswith("#")]
+    # Ray matches a folder by its name without the slash: these folders are left out whole, not
+    # walked file by file (.venv's thousands); __pycache__/ is walked, for the kernels' cache
+    folders = [line.rstrip("/") for line in ignored if line.endswith("/") and line != "__pycache__/"]
+    return [*ignored, *folders, "results", ".git", ".venv", "venv", "*.ckpt", f"!{KERNEL_CACHE}"]
+
+
+@contextlib.contextmanager
+def packaging_settings():
+    """``RAY_PACKAGING`` in the environment while Ray packs the project (in ``ray.init``), as before after."""
+    saved = {name: os.environ.get(name) for name in RAY_PACKAGING}
+    os.environ.update(RAY_PACKAGING)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name)
+            else:
+                os.environ[name] = value
 
 
 class RayError(Exception):
@@ -153,13 +191,14 @@ class RayRunner:
 
         options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
                    "runtime_env": {"working_dir": str(ROOT), "env_vars": dict(numerics.ENVIRONMENT),
-                                   "excludes": ["results", "/runs", "reproduced", ".git", ".venv", "*.ckpt"]}}
+                                   "excludes": shipped_excludes()}}
         check_reachable(self.address)
         try:
-            if self.address == "local":
-                ray.init(num_cpus=self.cpus, **options)
-            else:
-                ray.init(address=self.address, **options)
+            with packaging_settings():
+                if self.address == "local":
+                    ray.init(num_cpus=self.cpus, **options)
+                else:
+                    ray.init(address=self.address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise RayError(f"cannot connect to Ray at {self.address}: {exc} (a cluster with token "
                            "authentication also needs RAY_AUTH_MODE=token and its token; see "
