@@ -187,7 +187,6 @@ def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: f
     from lab import envs, evaluation, streams
 
     import gymnasium as gym
-    import imageio.v2 as imageio
     from PIL import Image
 
     env = envs.make(model["env_id"], action_bins(model), render_mode="rgb_array")
@@ -208,13 +207,24 @@ def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: f
         obs, reward, terminated, truncated, _ = env.step(action)
         done, total = terminated or truncated, total + float(reward)
     env.close()
-    fps = env.metadata.get("render_fps", 50)
+    write_video(path, frames, env.metadata.get("render_fps", 50))
+    return len(frames), total
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: float) -> None:
+    """``frames`` (height x width x 3, uint8) to ``path``, a GIF or an MP4 (imageio's ffmpeg). A GIF's
+    frames are each given their palette by PIL's fast octree: imageio's GIF writer takes PIL's
+    default, median cut, about 6 times as long for a CartPole episode (``python -m
+    benchmarks.video``), for frames of a few hundred colours where the two look alike."""
+    import imageio.v2 as imageio
+    from PIL import Image
+
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".gif":
-        imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
+        images = [Image.fromarray(frame).quantize(method=Image.Quantize.FASTOCTREE) for frame in frames]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=1000 / fps, loop=0)
     else:
         imageio.mimsave(path, frames, fps=fps, macro_block_size=1)
-    return len(frames), total
 
 
 def build_parser() -> cli.ArgumentParser:
