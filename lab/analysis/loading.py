@@ -33,6 +33,7 @@ class RunData:
     final_evaluation: float | None = None  # the mean return of its final evaluation, if it had one
     evaluations: np.ndarray | None = None  # (V, 2): env_steps and mean return of each evaluation
     config: dict | None = None  # the flags it ran with (its JSON's "config")
+    wall_seconds: float | None = None  # how long it trained (its JSON's; pauses between resumes left out)
 
 
 @dataclass
@@ -64,6 +65,17 @@ def read_csv_text(path: Path) -> str:
         raise ResultsError(f"{path}: cannot be read ({exc})") from None
 
 
+def not_a_number(lines: list[str]) -> str:
+    """Which line of a CSV's ``lines`` has a value in its first four fields that is not a number."""
+    for i, line in enumerate(lines[1:], start=2):
+        values = line.split(",")[:4]
+        try:
+            [float(value) for value in values]
+        except ValueError:
+            return f"line {i} has a value that is not a number: {values}"
+    return "a value is not a number"
+
+
 def parse_run_csv(path: Path, environments: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Check a run's CSV and return its (episode, env_steps, return) columns, each ``(E,)``. A run
     of whole episodes counts its env steps as the running sum of their lengths; one that played
@@ -74,20 +86,21 @@ def parse_run_csv(path: Path, environments: int | None = None) -> tuple[np.ndarr
         raise ResultsError(f"{path}: empty file")
     if not text.endswith("\n"):
         raise ResultsError(f"{path}: the last line is cut off (truncated file)")
-    rows = list(csv.reader(io.StringIO(text)))
-    header = rows[0]
+    lines = text.splitlines()  # the runs' CSVs hold numbers, never a quoted comma
+    header = lines[0].split(",")
     if header[:4] != FIRST_COLUMNS:
         raise ResultsError(f"{path}: header starts {header[:4]}, expected {FIRST_COLUMNS}")
-    if len(rows) < 2:
+    if len(lines) < 2:
         raise ResultsError(f"{path}: no episodes")
-    data = np.full((len(rows) - 1, 4), np.nan)
-    for i, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ResultsError(f"{path}: line {i} has {len(row)} fields, the header {len(header)}")
-        try:
-            data[i - 2] = [float(x) for x in row[:4]]
-        except ValueError:
-            raise ResultsError(f"{path}: line {i} has a value that is not a number: {row[:4]}") from None
+    fields = np.array([line.count(",") + 1 for line in lines[1:]])
+    wrong = np.flatnonzero(fields != len(header))
+    if wrong.size:
+        line = wrong[0] + 2
+        raise ResultsError(f"{path}: line {line} has {fields[line - 2]} fields, the header {len(header)}")
+    try:  # NumPy's parser, in C: four times as fast as float() a value
+        data = np.loadtxt(lines[1:], delimiter=",", usecols=range(4), ndmin=2, dtype=np.float64)
+    except ValueError:
+        raise ResultsError(f"{path}: {not_a_number(lines)}") from None
     episode, steps, returns, length = data.T
     if not np.all(np.isfinite(data)):
         raise ResultsError(f"{path}: a value is not finite")
@@ -147,7 +160,8 @@ def load_algorithm(folder: Path) -> AlgorithmRuns:
             continue
         final = info.get("final_evaluation")
         runs.append(RunData(path, steps.astype(np.int64), returns, total,
-                            final["mean_return"] if final else None, read_evaluations(meta), info["config"]))
+                            final["mean_return"] if final else None, read_evaluations(meta), info["config"],
+                            info.get("wall_seconds")))
     return AlgorithmRuns(folder.name, runs, incomplete, identity)
 
 
