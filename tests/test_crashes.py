@@ -213,9 +213,11 @@ def test_a_killed_command_takes_its_workers_with_it_and_resumes_exactly(tmp_path
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     left = {path.name: path.read_bytes() for path in folder.iterdir()}
-    time.sleep(3)
+    deadline = time.monotonic() + 3  # the workers end at once; a worker that lives on would write
+    while any(not dead(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert [pid for pid in pids if not dead(pid)] == []
-    # not a row, a JSON or a checkpoint written since
+    # not a row, a JSON or a checkpoint written since (the workers are gone: none can write now)
     assert {path.name: path.read_bytes() for path in folder.iterdir()} == left
     for seed in (3, 4):  # no worker ended its run: it says running, as the command was killed
         assert read_json(folder / f"seed_{seed}.json")["status"] == "running"
