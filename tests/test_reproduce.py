@@ -92,7 +92,7 @@ def runs_folders(root: Path) -> set[str]:
 COMMITTED = {  # where each part's committed runs are, under results/
     "main_experiment": ["CartPole-v1"],
     "beyond_cartpole": list(reproduce.BEYOND_CARTPOLE),
-    "robot_arm": ["Reacher-v5"],  # Pusher-v5's runs are not all committed yet
+    "robot_arm": ["Reacher-v5", "Pusher-v5"],
     "ablations": [f"sweeps/{name}/CartPole-v1" for name in runs_folders(ROOT / "results" / "sweeps")],
 }
 

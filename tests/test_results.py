@@ -334,6 +334,40 @@ def reacher(name: str) -> loading.AlgorithmRuns:
     return beyond("Reacher-v5", name)
 
 
+def pusher(name: str) -> loading.AlgorithmRuns:
+    return beyond("Pusher-v5", name)
+
+
+def zero_torque(env_id: str, episodes: int) -> float:
+    """The mean return of an arm that holds still (zero torque), reset with seeds 0, 1, 2, ..."""
+    import gymnasium as gym
+
+    env, total = gym.make(env_id), 0.0
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+            total, done = total + float(reward), terminated or truncated
+    return total / episodes
+
+
+def spread(values: np.ndarray) -> str:
+    """mean ± std (NumPy's, ddof 0), two decimals, worked out here from the values."""
+    return f"{values.sum() / len(values):.2f} ± {np.sqrt(((values - values.mean()) ** 2).mean()):.2f}"
+
+
+def cleanrl_pusher_1m() -> tuple[float, float]:
+    """CleanRL's published PPO return on Pusher at 1M steps, mean and std (checked against the page
+    by test_the_published_returns_beside_ppo_are_the_ones_the_page_cites)."""
+    from lab.analysis import arms as arm_tables
+
+    return next((mean, std) for steps, mean, std in arm_tables.PUBLISHED["Pusher-v5"] if steps == 1_000_000)
+
+
+PUSHER_PG = ("reinforce", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo")  # above DQN on Pusher
+
+
 def arm_readings(env_id: str) -> dict[str, str]:
     """The readings of the table of the closing claim on ``env_id``: X's label -> reading."""
     return {row[0].split(" > ")[0]: row[4] for row in arm_rows() if row[1] == env_id}
@@ -372,6 +406,36 @@ CLAIMS = [  # (what a page says, whether the runs say it)
      and all(max(np.convolve(r.returns, np.ones(100) / 100, "valid").max() for r in reacher(m).runs) < -3.75
              for m in ("reinforce", "actor_critic", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo",
                        "dqn_replay_target"))),
+    ("zero torque: -12.0 over 100 Reacher episodes, -55.4 over 30 of Pusher's,\nreset with seeds 0, 1, "
+     "2, ...",
+     lambda: [round(zero_torque("Reacher-v5", 100), 1), round(zero_torque("Pusher-v5", 30), 1)]
+     == [-12.0, -55.4]),
+    ("REINFORCE, A2C, A2C with entropy, A2C with adaptive entropy and PPO\neach end above DQN on its 3^7 "
+     "grid in every pair of runs (the table of the closing claim below:\nsupported), and AC is "
+     "contradicted",
+     lambda: arm_readings("Pusher-v5") == {**{m: "supported" for m in (
+         "REINFORCE", "A2C", "A2C with entropy", "A2C with adaptive entropy", "PPO")}, "AC": "contradicted"}
+     and all(finals(pusher(m)).min() > finals(pusher("dqn_replay_target")).max() for m in PUSHER_PG)
+     and configured("Pusher-v5", "dqn_replay_target", "action_bins") == {3}),
+    ("DQN trains at -118.0 and evaluates at -129.7 greedy, worse than\nan arm that holds still (-55.4): "
+     "its actions are each torque at -2, 0 or 2",
+     lambda: round(float(finals(pusher("dqn_replay_target")).mean()), 1) == -118.0
+     and round(float(evaluations(pusher("dqn_replay_target")).mean()), 1) == -129.7
+     and list(__import__("gymnasium").make("Pusher-v5").action_space.high) == [2.0] * 7),
+    ("A2C, A2C with entropy and PPO end between -49.4 and\n-45.4 while they train, above the arm that "
+     "holds still",
+     lambda: [f(round(float(finals(pusher(m)).mean()), 1) for m in ("a2c", "a2c_entropy", "ppo"))
+              for f in (min, max)] == [-49.4, -45.4]),
+    ("its 5 runs end between -293.0 and -111.5",
+     lambda: len(pusher("actor_critic").runs) == 5
+     and [round(float(f(finals(pusher("actor_critic")))), 1) for f in (np.min, np.max)] == [-293.0, -111.5]),
+    ("PPO's greedy evaluation,\n-40.36 ± 3.70, is level with CleanRL's training return at 1M (-40.38 ± "
+     "7.15), and its training\nepisodes' -45.42 ± 2.65 are within one of CleanRL's standard deviations "
+     "of it",
+     lambda: spread(evaluations(pusher("ppo"))) == "-40.36 ± 3.70"
+     and spread(finals(pusher("ppo"))) == "-45.42 ± 2.65"
+     and abs(finals(pusher("ppo")).mean() - cleanrl_pusher_1m()[0]) < cleanrl_pusher_1m()[1]
+     and all(r.total_steps == 1_000_000 for r in pusher("ppo").runs)),
     # the README's summary
     ("**At 20 seeds one of the report's orderings of the policy-gradient methods is supported, A2C >\n"
      "  AC**, and AC > REINFORCE is contradicted: REINFORCE ends above AC in nearly every pair. A2C with\n"
@@ -791,7 +855,7 @@ def regenerated(page: str, tmp_path: Path, monkeypatch) -> str:
                          *(f"sweep-{reproduce().ablation_name(script, grid)}"
                            for script, grid in reproduce().ABLATIONS)]),
     ("docs/beyond-cartpole.md", ["summary-Acrobot-v1", "claims-Acrobot-v1", "summary-Pendulum-v1",
-                                 "claims-Pendulum-v1", "arm-claims", "arm-ppo",
+                                 "claims-Pendulum-v1", "arm-claims", "arm-ppo", "arm-cost",
                                  *(f"{kind}-{env_id}" for env_id in reproduce().ROBOT_ARM
                                    for kind in ("summary", "claims"))]),
 ])
@@ -831,6 +895,27 @@ def test_the_arms_claims_against_dqn_are_the_count_over_all_pairs_of_the_runs():
         p, low, high = (float(v) for v in stated.replace("[", "").replace("]", "").replace(",", "").split())
         assert agrees((p, low, high), mine, dqn, 2), (claim, env_id, stated, pairs_better(mine, dqn))
         assert reading == ("supported" if low > 0.5 else "contradicted" if high < 0.5 else "not shown")
+
+
+def test_the_arms_hours_are_the_longest_runs_wall_seconds():
+    """Each cell of the arms' table of hours, from the runs' JSONs read here: the largest
+    wall_seconds of the method's folder, in hours; the row's last cell, their sum."""
+    import json
+
+    block = dict(BLOCK.findall(PAGES["docs/beyond-cartpole.md"]))["arm-cost"]
+    rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in block.splitlines()[2:]]
+    folders = [m.folder for m in catalogue.ALGORITHMS.values() if not m.dqn] + ["dqn_replay_target"]
+    assert [row[0] for row in rows] == list(reproduce().ROBOT_ARM)
+    for env_id, *cells, total in rows:
+        hours = []
+        for folder, cell in zip(folders, cells, strict=True):
+            infos = [json.loads(p.read_text()) for p in (RESULTS / env_id / folder).glob("seed_*.json")]
+            if not infos:
+                assert cell == "no runs", (env_id, folder)
+                continue
+            hours.append(max(info["wall_seconds"] for info in infos) / 3600)
+            assert cell == f"{hours[-1]:.2f} ({len(infos)} runs)", (env_id, folder, cell)
+        assert total == f"{sum(hours):.1f}", (env_id, total)
 
 
 def test_the_published_returns_beside_ppo_are_the_ones_the_page_cites():

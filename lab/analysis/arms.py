@@ -21,7 +21,7 @@ DQN = "dqn_replay_target"  # the variant dqn.py runs at its defaults, on the arm
 POLICY_GRADIENT = tuple(m.folder for m in ALGORITHMS.values() if not m.dqn)
 BESIDE = "CartPole-v1"  # the report's environment: its two actions, where DQN is "like A2C"
 NO_RUNS = "no runs"
-CLAIMS_BLOCK, PPO_BLOCK = "arm-claims", "arm-ppo"
+CLAIMS_BLOCK, PPO_BLOCK, COST_BLOCK = "arm-claims", "arm-ppo", "arm-cost"
 # CleanRL's published PPO returns on the arms (ppo_continuous_action.py, on the v4 arms, whose
 # rewards have the v5 terms and weights): mean and std over seeds of its training episodes'
 # returns, at steps; the sources are the plan's table of docs/beyond-cartpole.md
@@ -109,9 +109,37 @@ def ppo_table(results_dir: Path, arms: list[str]) -> str:
     return "\n".join(lines)
 
 
+def training_hours(results_dir: Path, env_id: str, method: str) -> tuple[int, float] | None:
+    """The runs of ``method`` on ``env_id`` and the hours they trained: the longest run's
+    ``wall_seconds`` (its JSON's; the time between an interruption and its resume left out). A
+    method's runs train together, in one batch on one core, unless the planner splits them across
+    the workers; so these are about a core's hours. None without runs."""
+    found = runs_of(results_dir, env_id, method)
+    if found is None:
+        return None
+    return len(found.runs), max(r.wall_seconds for r in found.runs) / 3600
+
+
+def cost_table(results_dir: Path, arms: list[str]) -> str:
+    """The hours each method's runs trained on each arm (``training_hours``: the longest run's), and
+    each arm's sum."""
+    methods = [*POLICY_GRADIENT, DQN]
+    lines = ["| environment | " + " | ".join(method_label(m) for m in methods) + " | all |",
+             "| --- |" + " ---: |" * (len(methods) + 1)]
+    for env_id in arms:
+        cells, total = [], 0.0
+        for method in methods:
+            trained = training_hours(results_dir, env_id, method)
+            cells.append(NO_RUNS if trained is None else f"{trained[1]:.2f} ({trained[0]} runs)")
+            total += 0.0 if trained is None else trained[1]
+        lines.append(f"| {env_id} | " + " | ".join(cells) + f" | {total:.1f} |")
+    return "\n".join(lines)
+
+
 def write_blocks(results_dir: Path, page: Path, arms: list[str],
                  reps: int = reliable_statistics.REPS) -> None:
-    """Put both tables into ``page``'s CLAIMS_BLOCK and PPO_BLOCK."""
+    """Put the tables into ``page``'s CLAIMS_BLOCK, PPO_BLOCK and COST_BLOCK."""
     replace_block(page, CLAIMS_BLOCK, claims_table(against_dqn(results_dir, arms, reps)))
     replace_block(page, PPO_BLOCK, ppo_table(results_dir, arms))
+    replace_block(page, COST_BLOCK, cost_table(results_dir, arms))
 
