@@ -126,8 +126,6 @@ def _openblas_core() -> str:
 
 def state() -> dict:
     """What this process runs with: the CPU, the settings, and the code paths the libraries chose."""
-    from lab import kernels
-
     import numpy
     import torch
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
@@ -144,7 +142,6 @@ def state() -> dict:
         "numpy_simd": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)],
         "loaded_before_pinning": LATE,
         "numpy": numpy.__version__,
-        "kernels_compiled": kernels.compiled_here(),
     }
 
 

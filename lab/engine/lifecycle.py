@@ -5,14 +5,13 @@ second signal or a crash of the script leaves."""
 
 from __future__ import annotations
 
-from lab import numerics
 from lab.engine.batch import Batch
 from lab.engine.checkpoints import Checkpointer, serialised
 from lab.engine.evaluation_schedule import EvaluationSchedule
 from lab.engine.health import Health
 from lab.engine.ledger import Ledger, Played
 from lab.engine.logbook import Logbook
-from lab.engine.provenance import run_info
+from lab.engine.provenance import process_state, run_info
 from lab.engine.reporting import ProgressReport, Report
 from lab.engine.sinks import Sinks
 from lab.engine.tracked import Tracked
@@ -45,7 +44,7 @@ class Lifecycle:
         self.parts = {"ledger": ledger, "streams": batch, "envs": envs, "evaluation": self.evaluations,
                       "health": self.health, **parts}  # each holds a piece of a run's checkpoint
         self.checkpoints.restore_resumed(self.parts)
-        state = numerics.state()
+        state = process_state()
         resumed = [None if c is None else ledger.last_row(k) for k, c in enumerate(self.checkpoints.loaded)]
         self.sinks = Sinks(jobs, [run_info(j, state) for j in jobs], resumed, self.evaluations.done.tolist())
         self.progress = ProgressReport(report, self.args.total_steps, ledger.env_steps)

@@ -4,6 +4,7 @@ and host, written when it starts."""
 
 from __future__ import annotations
 
+from lab import kernels, numerics
 from lab.files.writing import now
 from lab.planning import COMMITTED, Job
 
@@ -42,6 +43,12 @@ def code_commit(folder: Path = COMMITTED.parent) -> str:
     if not commit:
         return "unknown"
     return commit + "-dirty" if changed else commit
+
+
+def process_state() -> dict:
+    """What this process computes with, for a run's JSON: ``lab.numerics.state()`` and the kernels'
+    loops it compiled rather than loaded from numba's cache (``kernels_compiled``)."""
+    return {**numerics.state(), "kernels_compiled": kernels.compiled_here()}
 
 
 def run_info(job: Job, numerics_state: dict) -> dict:

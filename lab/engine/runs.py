@@ -17,12 +17,11 @@ that are due, and completes or checkpoints them, each through a part of its own 
 
 from __future__ import annotations
 
-from lab import numerics
 from lab.engine.batch import Batch, Generators
 from lab.engine.ledger import Ledger, StopNow
 from lab.engine.lifecycle import KEPT, Lifecycle, OnEnd
 from lab.engine.logbook import Logbook
-from lab.engine.provenance import run_info
+from lab.engine.provenance import process_state, run_info
 from lab.engine.reporting import Report
 from lab.engine.rollouts import RolloutSampler
 from lab.engine.sampler import EpisodeSampler
@@ -202,7 +201,7 @@ def not_set_up(jobs: list[Job], error: str, on_end: OnEnd | None) -> list[tuple[
     """A batch whose set-up raised ``error``: each run fails, with the error in its JSON and to
     ``on_end``, as any run that ends. A resumed run keeps its files as they were, to resume once the
     cause is mended. Returns how each ended."""
-    state, ended = numerics.state(), []
+    state, ended = process_state(), []
     for k, job in enumerate(jobs):
         message = error
         try:
