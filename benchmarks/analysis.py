@@ -13,7 +13,6 @@ temporary folder; the two ways' tables are checked to be the same.
 from lab import numerics  # first: importing lab pins torch's and NumPy's code paths
 from lab.analysis import statistics
 
-import argparse
 import contextlib
 import io
 import tempfile
@@ -24,7 +23,7 @@ import numpy as np
 
 import plot_results
 import reproduce
-from benchmarks.printed import Printed
+from benchmarks.printed import Printed, printed_parser
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
@@ -95,10 +94,7 @@ def timed(arguments: list[list[str]], out: Path) -> tuple[float, str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the lines into this file's <!-- analysis-cost --> block")
+    parser = printed_parser(__doc__, "analysis-cost")
     args = parser.parse_args()
     ours = {name: getattr(statistics, name) for name in STATISTICS}
     Rliable.probability_of_improvement(np.arange(5.0), np.arange(5.0), reps=10)  # loaded before the clock

@@ -24,13 +24,11 @@ from lab.engine.sampler import EpisodeSampler
 from lab.engine.stepper import StepDriver
 from lab.envs import EnvPool
 
-import argparse
 import collections
 import contextlib
 import io
 import tempfile
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import torch
@@ -39,6 +37,7 @@ import a2c
 import common
 import dqn
 import ppo
+from benchmarks.printed import printed_parser
 
 
 def timed(owner, name: str, phase: str, totals: collections.Counter) -> None:
@@ -163,8 +162,7 @@ def env_step_cost(steps: int = 100_000) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "breakdown-<where><runs>")
     parser.add_argument("--runs", type=int, default=5, help="runs in each batch")
     parser.add_argument("--a2c-steps", type=int, default=STEPS["a2c"], help="steps of each A2C run")
     parser.add_argument("--dqn-steps", type=int, default=STEPS["dqn"], help="steps of each DQN run")
@@ -172,8 +170,6 @@ def main() -> None:
     parser.add_argument("--algorithms", nargs="+", choices=list(PHASES), default=["a2c", "dqn"])
     parser.add_argument("--env-id", default="CartPole-v1",
                         help="environment of the runs (another than CartPole-v1: A2C and PPO only)")
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the tables into this file's generated block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     pinned = "pinned numerics" if numerics.requested() else "native numerics"

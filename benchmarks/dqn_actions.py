@@ -19,16 +19,15 @@ from __future__ import annotations
 from lab import launch, numerics  # first: importing lab pins torch's and NumPy's code paths
 from lab.analysis.readme import replace_block
 
-import argparse
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
 import a2c
 import dqn
+from benchmarks.printed import printed_parser
 
 GRIDS = [("CartPole-v1", None, 2), ("Reacher-v5", 3, 9), ("Reacher-v5", 5, 25), ("Pusher-v5", 2, 128),
          ("Pusher-v5", 3, 2187)]  # (environment, --action-bins, actions)
@@ -46,12 +45,9 @@ def us_per_step(module, flags: list[str], steps: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "dqn-actions")
     parser.add_argument("--steps", type=int, default=8000, help="steps of each run")
     parser.add_argument("--repeats", type=int, default=3, help="times each run is timed (the least kept)")
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the table into this file's dqn-actions block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     lines = [f"{numerics.cpu_model()}, one core; one run at a time, {args.steps:,} steps each, learning "

@@ -7,14 +7,12 @@ with evaluation off, alternately in this process, several times; prints the time
 
 from lab import engine, numerics  # first: importing lab pins torch's and NumPy's code paths
 
-import argparse
 import importlib
 import statistics
 import tempfile
 import time
-from pathlib import Path
 
-from benchmarks.printed import Printed
+from benchmarks.printed import Printed, printed_parser
 
 
 def seconds(script: str, steps: int, runs: int, evaluate: bool) -> float:
@@ -32,14 +30,11 @@ def seconds(script: str, steps: int, runs: int, evaluate: bool) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "evaluation-cost")
     parser.add_argument("--scripts", nargs="+", default=["a2c", "dqn"])
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the lines into this file's generated block")
     args = parser.parse_args()
     printed = Printed(f"{numerics.cpu_model()}, {args.runs} runs x {args.steps:,} steps in one process, the "
                       f"median of {args.repeats} alternating repeats, evaluation at the defaults (every "

@@ -14,7 +14,6 @@ from __future__ import annotations
 from lab import engine, numerics  # first: importing lab pins torch's and NumPy's code paths
 from lab.engine.lifecycle import Lifecycle
 
-import argparse
 import importlib
 import os
 import statistics
@@ -22,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.printed import Printed
+from benchmarks.printed import Printed, printed_parser
 
 DEFAULT_PERIOD = 60.0  # seconds: --checkpoint-every's default
 
@@ -93,8 +92,7 @@ def summary(script: str, runs: int, synced: list[dict], unsynced: list[dict]) ->
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "fsync-cost")
     parser.add_argument("--scripts", nargs="+", default=["a2c", "dqn"])
     parser.add_argument("--steps", type=int, default=100_000, help="steps of each run")
     parser.add_argument("--runs", type=int, default=5, help="runs in the batch")
@@ -103,8 +101,6 @@ def main() -> None:
     parser.add_argument("--results-dir", type=Path, default=None,
                         help="where the runs write (the disk whose fsyncs are measured); default: the "
                              "temporary folder")
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the lines into this file's generated block")
     args = parser.parse_args()
     where = args.results_dir or Path(tempfile.gettempdir())
     printed = Printed(f"{numerics.cpu_model()}; runs written under {where}; {args.runs} runs x "

@@ -22,17 +22,15 @@ from lab import kernels, numerics  # first: importing lab pins torch's and NumPy
 from lab.engine.lifecycle import Lifecycle
 from lab.engine.rollouts import RolloutSampler
 
-import argparse
 import collections
 import time
-from pathlib import Path
 
 import torch
 
 import common
 import ppo
 from benchmarks.breakdown import timed_run
-from benchmarks.printed import Printed
+from benchmarks.printed import Printed, printed_parser
 
 COLLECTING = "collecting rollouts (environments, NumPy forward, noise)"
 CHECKS = "checks, rows and evaluations"
@@ -61,13 +59,10 @@ def common_way(steps: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "ppo-floor")
     parser.add_argument("--runs", type=int, default=10, help="runs in the engine's batch")
     parser.add_argument("--steps", type=int, default=60_000, help="steps of each engine run")
     parser.add_argument("--reference-steps", type=int, default=20_000, help="steps of the common way's run")
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the lines into this file's <!-- ppo-floor --> block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     pinned = "pinned numerics" if numerics.requested() else "native numerics"

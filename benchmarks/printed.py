@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from lab.analysis.readme import replace_block
 
+import argparse
 from pathlib import Path
 
 
@@ -24,3 +25,13 @@ class Printed:
         """The lines into ``doc``'s ``<!-- block -->``; nothing without a ``doc``."""
         if doc is not None:
             replace_block(doc, block, "\n".join(self.lines))
+
+
+def printed_parser(description: str, block: str) -> argparse.ArgumentParser:
+    """A benchmark's command line: ``description`` (its module's docstring) as its help, flags
+    never abbreviated, and ``--doc FILE``, which puts what it prints into ``FILE``'s ``block``."""
+    parser = argparse.ArgumentParser(description=description, allow_abbrev=False,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
+                        help=f"also put what it prints into this file's <!-- {block} --> block")
+    return parser

@@ -24,7 +24,6 @@ from lab.analysis.readme import replace_block
 from lab.cartpole import FewCartPoles
 from lab.episodes import Episodes, padded_length
 
-import argparse
 import importlib
 import time
 from pathlib import Path
@@ -35,6 +34,7 @@ import numpy as np
 import torch
 
 import common
+from benchmarks.printed import printed_parser
 
 
 def step_cost(runs: int, repeats: int = 3000) -> np.ndarray:
@@ -136,15 +136,12 @@ def on_their_own(lengths: list[list[int]], step: np.ndarray, update) -> tuple[in
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "schedule-<runs>")
     parser.add_argument("--runs", type=int, default=5, help="runs in the batch (seeds 42 on)")
     parser.add_argument("--steps", type=int, default=300_000, help="steps of each run to replay")
     parser.add_argument("--method", default="a2c",
                         choices=["reinforce", "actor_critic", "a2c", "a2c_entropy"])
     parser.add_argument("--results-dir", type=Path, default=Path("results"), help="the committed runs")
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the table into this file's generated block")
     args = parser.parse_args()
     torch.set_num_threads(1)
     lengths = episode_lengths(args.results_dir, args.method, range(42, 42 + args.runs), args.steps)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from lab import numerics  # first: importing lab pins torch's and NumPy's code paths
 
-import argparse
 import concurrent.futures
 import json
 import multiprocessing as mp
@@ -34,6 +33,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmarks.printed import printed_parser
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -119,15 +120,12 @@ def unpinned(algorithm: str, runs: int, steps: int, workers: int, first: int) ->
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "benchmark")
     parser.add_argument("--runs", type=int, default=10, help="runs of each engine measurement")
     parser.add_argument("--steps", type=int, default=300_000, help="steps of each engine run")
     parser.add_argument("--workers", type=int, default=2, help="processes (and cores) of every measurement")
     parser.add_argument("--reference-steps", type=int, default=50_000, help="steps of each reference run")
     parser.add_argument("--algorithms", nargs="+", choices=SCRIPTS, default=SCRIPTS)
-    parser.add_argument("--doc", type=Path, default=None, metavar="FILE",
-                        help="also put the table into this file's generated block")
     args = parser.parse_args()
     if args.steps < args.reference_steps:
         parser.error("--steps must be at least --reference-steps")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from lab import numerics  # first: importing lab pins torch's and NumPy's code paths
 
-import argparse
 import statistics
 import tempfile
 import time
@@ -21,7 +20,7 @@ import imageio.v2 as imageio
 import numpy as np
 
 import evaluate
-from benchmarks.printed import Printed
+from benchmarks.printed import Printed, printed_parser
 
 
 def frames_of_cartpole(count: int) -> list[np.ndarray]:
@@ -38,12 +37,10 @@ def frames_of_cartpole(count: int) -> list[np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.video", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = printed_parser(__doc__, "video-encoding")
     parser.add_argument("--frames", type=int, default=500,
                         help="frames of the video (CartPole's longest episode)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--doc", type=Path, default=None, help="write the lines into this page's block")
     args = parser.parse_args(argv)
     frames = frames_of_cartpole(args.frames)
     ways = {"evaluate.write_video (PIL's fast octree)": lambda path: evaluate.write_video(path, frames, 50),

@@ -94,9 +94,12 @@ def accepted(module: str) -> frozenset[str]:
     if factories:
         parser = getattr(importlib.import_module(module), factories.pop())()
         return frozenset(o for action in parser._actions for o in action.option_strings)
-    return frozenset(arg.value for node in ast.walk(tree) if isinstance(node, ast.Call)
-                     and getattr(node.func, "attr", None) == "add_argument" for arg in node.args
-                     if isinstance(arg, ast.Constant) and str(arg.value).startswith("--"))
+    calls = [node for node in ast.walk(tree) if isinstance(node, ast.Call)]
+    own = frozenset(arg.value for node in calls if getattr(node.func, "attr", None) == "add_argument"
+                    for arg in node.args if isinstance(arg, ast.Constant) and str(arg.value).startswith("--"))
+    # a benchmark's parser starts from benchmarks.printed's, which adds --doc
+    shared = any(getattr(node.func, "id", None) == "printed_parser" for node in calls)
+    return own | (accepted("benchmarks.printed") if shared else frozenset())
 
 
 @functools.cache
