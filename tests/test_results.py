@@ -445,16 +445,13 @@ CLAIMS = [  # (what a page says, whether the runs say it)
      and abs(finals(pusher("ppo")).mean() - cleanrl_pusher_1m()[0]) < cleanrl_pusher_1m()[1]
      and all(r.total_steps == 1_000_000 for r in pusher("ppo").runs)),
     # the README's summary
-    ("on Pusher-v5's 7 torques, where DQN's grid has 2,187 actions, five of\n  the six policy-gradient "
-     "methods end above DQN in every pair of runs; on Reacher-v5's 2 torques\n  (25 actions) none does, "
-     "and DQN's greedy evaluations are the best of the seven",
+    ("on MuJoCo's Pusher-v5,\n  where DQN's grid has 2,187 actions, five of the six policy-gradient "
+     "methods end above DQN in\n  every pair of runs, and on Reacher-v5 (25 actions) none does",
      lambda: list(arm_readings("Pusher-v5").values()).count("supported") == 5
      and sum(finals(pusher(m)).min() > finals(pusher("dqn_replay_target")).max()
              for m in (*PUSHER_PG, "actor_critic")) == 5
      and grid_actions("Pusher-v5") == 2187 and grid_actions("Reacher-v5") == 25
-     and "supported" not in arm_readings("Reacher-v5").values()
-     and all(evaluations(reacher(m)).mean() < evaluations(reacher("dqn_replay_target")).mean()
-             for m in ("reinforce", "actor_critic", "a2c", "a2c_entropy", "a2c_adaptive_entropy", "ppo"))),
+     and "supported" not in arm_readings("Reacher-v5").values()),
     ("**At 20 seeds one of the report's orderings of the policy-gradient methods is supported, A2C >\n"
      "  AC**, and AC > REINFORCE is contradicted: REINFORCE ends above AC in nearly every pair. A2C with\n"
      "  entropy > A2C is not shown, and at the report's 5 seeds no ordering is supported",
