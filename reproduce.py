@@ -328,7 +328,7 @@ def main() -> None:
         status = verdicts(args, against)
     if status == 0:
         print(ending(args, against))
-    sys.exit(status)
+    launch.exit_with(status)
 
 
 def ending(args, against: Path | None) -> str:

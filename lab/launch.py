@@ -15,6 +15,7 @@ import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 
 def summarize(todo: list[Job], outcomes: list[Outcome], signum: int | None) -> int:
@@ -78,17 +79,25 @@ def launch(jobs: list[Job], args: argparse.Namespace, parser: argparse.ArgumentP
 
 
 def execute(todo: list[Job], args: argparse.Namespace, runner: JobRunner | None) -> int:
-    """Run the planned jobs behind the signal handlers; the exit status. Once a signal has stopped
-    the runs, the handlers stay for the rest of the process: a second Ctrl-C while the command
-    prints its lines and exits must not kill it (status -2 instead of 130, a traceback maybe)."""
+    """Run the planned jobs and say how each ended behind the signal handlers (a Ctrl-C while the
+    lines are printed only counts); the exit status. The handlers are restored as it returns."""
     stop = StopFlag()
     stop.install()
     try:
         outcomes = run_jobs(todo, args.workers, args.quiet, stop) if runner is None else runner(todo, stop)
+        return summarize(todo, outcomes, signum=stop.signal)
     finally:
-        if stop.signal is None:
-            stop.restore()
-    return summarize(todo, outcomes, signum=stop.signal)
+        stop.restore()
+
+
+def exit_with(status: int) -> NoReturn:
+    """End the command with ``status``. Once a signal has stopped it (128 + the signal), a further
+    Ctrl-C or SIGTERM while it exits is ignored: Python's default handler would end the ending
+    command with a traceback and another status (-2, not 130)."""
+    if status > 128:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.exit(status)
 
 
 def ended(jobs: list[Job], trained: int, verb: str, command: str) -> str:
@@ -117,4 +126,4 @@ def run(train: Callable, parser: cli.ScriptParser, argv: list[str] | None = None
 
 def main(train: Callable, parser: cli.ScriptParser) -> None:
     """Entry point of an algorithm script."""
-    sys.exit(run(train, parser))
+    exit_with(run(train, parser))

@@ -274,23 +274,42 @@ def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
         assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
 
 
-def test_a_ctrl_c_while_a_stopped_command_ends_does_not_kill_it():
-    """The runs stopped at the first Ctrl-C, and the command is printing its lines and exiting when
-    the second comes: it must still end with 130, not die of the signal. (CI once caught the second
-    Ctrl-C of the test above in that window.) The signal is sent to this process; the handler it had
-    stands in for Python's default, which would end it."""
+def test_a_ctrl_c_while_a_stopped_command_ends_does_not_kill_it(monkeypatch):
+    """The runs stopped at the first Ctrl-C, and the command is saying how they ended, then exiting,
+    when the second comes: it must still end with 130, not die of the signal. (CI once caught the
+    second Ctrl-C of the test above in that window.) Signals are sent to this process; the handlers
+    it had stand in for Python's defaults, which would end it, and are its again once execute
+    returns."""
     killed = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: killed.append(signum))
+
+    def recorder(signum, frame):
+        killed.append(signum)
+
+    previous = {sig: signal.signal(sig, recorder) for sig in (signal.SIGINT, signal.SIGTERM)}
+    told = launch.summarize
+
+    def summarize(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C, while the lines are printed
+        time.sleep(0.01)
+        return told(*args, **kwargs)
+
+    monkeypatch.setattr(launch, "summarize", summarize)
     try:
         def runner(todo, stop):
             os.kill(os.getpid(), signal.SIGINT)  # the first Ctrl-C: the runs stop at once
             return []
         status = launch.execute([], argparse.Namespace(), runner)
-        os.kill(os.getpid(), signal.SIGINT)  # the second, while the command ends
+        restored = [signal.getsignal(sig) for sig in previous]
+        with pytest.raises(SystemExit) as exited:
+            launch.exit_with(status)
+        os.kill(os.getpid(), signal.SIGINT)  # a third, as the process exits
+        os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(0.01)
     finally:
-        signal.signal(signal.SIGINT, previous)
-    assert status == 130 and killed == []
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    assert status == 130 and exited.value.code == 130 and killed == []
+    assert restored == [recorder, recorder]
 
 
 def test_a_damaged_checkpoint_fails_its_run_with_one_line_naming_it(tmp_path, capsys):
