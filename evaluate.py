@@ -214,7 +214,7 @@ def record_video(model: dict, net, seed: int, sample: bool, path: Path, scale: f
 def write_video(path: Path, frames: list[np.ndarray], fps: float) -> None:
     """``frames`` (height x width x 3, uint8) to ``path``, a GIF or an MP4 (imageio's ffmpeg). A GIF's
     frames are each given their palette by PIL's fast octree: imageio's GIF writer takes PIL's
-    default, median cut, about 6 times as long for a CartPole episode (``python -m
+    default, median cut, about 5 times as long for a CartPole episode (``python -m
     benchmarks.video``), for frames of a few hundred colours where the two look alike."""
     import imageio.v2 as imageio
     from PIL import Image

@@ -125,7 +125,7 @@ def interrupted_batch(tmp_path: Path, updates: int) -> list:
 
 @pytest.mark.parametrize("damage", ["cut", "torn", "edited"])
 def test_a_csv_that_does_not_hold_its_checkpoint_rows_fails_its_resume_with_one_line(
-        tmp_path, capsys, damage):
+        tmp_path, capfd, damage):
     """Seed 42's CSV lost rows its checkpoint counts (cut to 10 rows; its last row without its end)
     or its last row is not the checkpoint's episode (its env steps edited): resuming it would leave
     a gap or a broken row, so it fails, with one line naming the CSV and what is missing; seed 43
@@ -143,10 +143,10 @@ def test_a_csv_that_does_not_hold_its_checkpoint_rows_fails_its_resume_with_one_
     else:
         lines[-1] = lines[-1].replace(f"{episodes},{env_steps},", f"{episodes},{env_steps - 1},", 1)
     csv.write_text("".join(lines))
-    capsys.readouterr()
+    capfd.readouterr()
     status = run_in_process(a2c, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
                             "--quiet")  # an exception that escaped would fail the test here
-    stderr = capsys.readouterr().err
+    stderr = capfd.readouterr().err  # a worker process's too
     failed = [line for line in stderr.splitlines() if "failed" in line]
     assert status == 1 and "Traceback" not in stderr, stderr
     missing = {"cut": f"{csv} has 10 whole rows, its run's checkpoint counts {episodes}",

@@ -91,6 +91,7 @@ def test_incomplete_runs_are_left_out_and_counted(tmp_path):
     (lambda text: text.replace("\n3,300,", "\n3,301,"), "running sum"),
     (lambda text: text.replace("\n2,200,100.0,", "\n2,200,abc,"), "line 3 has a value that is not a number"),
     (lambda text: text.replace("\n2,200,100.0,", "\n2,200,100.0,7,"), "line 3 has 7 fields, the header 6"),
+    (lambda text: text.replace("\n5,500,", "\n#5,500,"), "line 6 has a value that is not a number"),
     (lambda text: text.replace("episode,env_steps", "ep,steps"), "header"),
 ])
 def test_malformed_csv_stops_with_file_and_problem(tmp_path, capsys, damage, problem):

@@ -97,8 +97,9 @@ def parse_run_csv(path: Path, environments: int | None = None) -> tuple[np.ndarr
     if wrong.size:
         line = wrong[0] + 2
         raise ResultsError(f"{path}: line {line} has {fields[line - 2]} fields, the header {len(header)}")
-    try:  # NumPy's parser, in C: four times as fast as float() a value
-        data = np.loadtxt(lines[1:], delimiter=",", usecols=range(4), ndmin=2, dtype=np.float64)
+    try:  # NumPy's parser, in C: four times as fast as float() a value; no line is a comment
+        data = np.loadtxt(lines[1:], delimiter=",", usecols=range(4), ndmin=2, dtype=np.float64,
+                          comments=None)
     except ValueError:
         raise ResultsError(f"{path}: {not_a_number(lines)}") from None
     episode, steps, returns, length = data.T

@@ -42,12 +42,14 @@ def shipped_excludes() -> list[str]:
     it spares every task's process compiling the kernels again on its node (seconds each): numba
     keys its cache by the source's content and the pinned target (``lab.numerics``), so the loops
     compiled here are those a node would compile."""
-    ignored = [line.strip() for line in (ROOT / ".gitignore").read_text().splitlines()
-               if line.strip() and not line.startswith("#")]
+    gitignore = ROOT / ".gitignore"  # a copy of the project may have none
+    text = gitignore.read_text() if gitignore.exists() else ""
+    ignored = [line.strip() for line in text.splitlines() if line.strip() and not line.startswith("#")]
     # Ray matches a folder by its name without the slash: these folders are left out whole, not
     # walked file by file (.venv's thousands); __pycache__/ is walked, for the kernels' cache
     folders = [line.rstrip("/") for line in ignored if line.endswith("/") and line != "__pycache__/"]
-    return [*ignored, *folders, "results", ".git", ".venv", "venv", "*.ckpt", f"!{KERNEL_CACHE}"]
+    fixed = ["results", ".git", ".venv", "venv", "*.ckpt"]
+    return [*dict.fromkeys([*ignored, *folders, *fixed]), f"!{KERNEL_CACHE}"]
 
 
 @contextlib.contextmanager
@@ -60,7 +62,7 @@ def packaging_settings():
     finally:
         for name, value in saved.items():
             if value is None:
-                os.environ.pop(name)
+                os.environ.pop(name, None)
             else:
                 os.environ[name] = value
 
