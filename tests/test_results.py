@@ -430,10 +430,27 @@ CLAIMS = [  # (what a page says, whether the runs say it)
      lambda: round(float(finals(pusher("dqn_replay_target")).mean()), 1) == -118.0
      and round(float(evaluations(pusher("dqn_replay_target")).mean()), 1) == -129.7
      and list(__import__("gymnasium").make("Pusher-v5").action_space.high) == [2.0] * 7),
+    ("its greedy evaluations (every 50,000\nsteps, the mean over its runs) are -85.3 at their best",
+     lambda: all(list(r.evaluations[:, 0]) == [50_000 * k for k in range(1, 21)]
+                 for r in pusher("dqn_replay_target").runs)
+     and round(float(np.mean([r.evaluations[:, 1] for r in pusher("dqn_replay_target").runs], axis=0).max()),
+               1) == -85.3),
     ("A2C, A2C with entropy and PPO end between -49.4 and\n-45.4 while they train, above the arm that "
      "holds still",
      lambda: [f(round(float(finals(pusher(m)).mean()), 1) for m in ("a2c", "a2c_entropy", "ppo"))
               for f in (min, max)] == [-49.4, -45.4]),
+    ("REINFORCE, one of\nthe five, trains at -84.8, below holding still",
+     lambda: [m for m in PUSHER_PG if finals(pusher(m)).mean() < zero_torque("Pusher-v5", 30)]
+     == ["reinforce"] and round(float(finals(pusher("reinforce")).mean()), 1) == -84.8),
+    ("the DQN runs were interrupted and resumed (their JSONs'\n`resumed_at_episode`)",
+     lambda: sorted({p.parent.name for arm in reproduce().ROBOT_ARM
+                     for p in (RESULTS / arm).glob("*/seed_*.json")
+                     if __import__("json").loads(p.read_text())["resumed_at_episode"]})
+     == ["dqn_replay_target"]),
+    ("but for Pusher's DQN, whose last 774,200 steps\ntrained as two batches",
+     lambda: {tuple(__import__("json").loads(p.read_text())["resumed_at_episode"])
+              for p in (RESULTS / "Pusher-v5" / "dqn_replay_target").glob("seed_*.json")} == {(377, 2258)}
+     and all(int(r.env_steps[2258 - 1]) == 1_000_000 - 774_200 for r in pusher("dqn_replay_target").runs)),
     ("its 5 runs end between -293.0 and -111.5",
      lambda: len(pusher("actor_critic").runs) == 5
      and [round(float(f(finals(pusher("actor_critic")))), 1) for f in (np.min, np.max)] == [-293.0, -111.5]),

@@ -124,7 +124,7 @@ def cost_table(results_dir: Path, arms: list[str]) -> str:
     """The hours each method's runs trained on each arm (``training_hours``: the longest run's), and
     each arm's sum."""
     methods = [*POLICY_GRADIENT, DQN]
-    lines = ["| environment | " + " | ".join(method_label(m) for m in methods) + " | all |",
+    lines = ["| environment | " + " | ".join(method_label(m) for m in methods) + " | sum |",
              "| --- |" + " ---: |" * (len(methods) + 1)]
     for env_id in arms:
         cells, total = [], 0.0
