@@ -168,11 +168,8 @@ def committed_methods() -> tuple[str, ...]:
 def configured(env_id: str, name: str | None, flag: str) -> set:
     """The values of ``flag`` in the configurations of the committed runs of ``name`` on ``env_id``
     (None: of every method there that has the flag)."""
-    import json
-
-    folders = [RESULTS / env_id / name] if name else sorted((RESULTS / env_id).iterdir())
-    configs = [json.loads(p.read_text())["config"] for folder in folders for p in folder.glob("seed_*.json")]
-    return {c[flag] for c in configs if flag in c}
+    names = [name] if name else sorted(folder.name for folder in (RESULTS / env_id).iterdir())
+    return {c[flag] for each in names for c in configs(env_id, each) if flag in c}
 
 
 def configs(env_id: str, name: str) -> list[dict]:
@@ -338,6 +335,7 @@ def pusher(name: str) -> loading.AlgorithmRuns:
     return beyond("Pusher-v5", name)
 
 
+@cache
 def zero_torque(env_id: str, episodes: int) -> float:
     """The mean return of an arm that holds still (zero torque), reset with seeds 0, 1, 2, ..."""
     import gymnasium as gym
@@ -429,7 +427,9 @@ CLAIMS = [  # (what a page says, whether the runs say it)
      "its actions are each torque at -2, 0 or 2",
      lambda: round(float(finals(pusher("dqn_replay_target")).mean()), 1) == -118.0
      and round(float(evaluations(pusher("dqn_replay_target")).mean()), 1) == -129.7
-     and list(__import__("gymnasium").make("Pusher-v5").action_space.high) == [2.0] * 7),
+     and list(__import__("gymnasium").make("Pusher-v5").action_space.high) == [2.0] * 7
+     and max(finals(pusher("dqn_replay_target")).mean(), evaluations(pusher("dqn_replay_target")).mean())
+     < zero_torque("Pusher-v5", 30)),
     ("its greedy evaluations (every 50,000\nsteps, the mean over its runs) are -85.3 at their best",
      lambda: all(list(r.evaluations[:, 0]) == [50_000 * k for k in range(1, 21)]
                  for r in pusher("dqn_replay_target").runs)
@@ -438,7 +438,8 @@ CLAIMS = [  # (what a page says, whether the runs say it)
     ("A2C, A2C with entropy and PPO end between -49.4 and\n-45.4 while they train, above the arm that "
      "holds still",
      lambda: [f(round(float(finals(pusher(m)).mean()), 1) for m in ("a2c", "a2c_entropy", "ppo"))
-              for f in (min, max)] == [-49.4, -45.4]),
+              for f in (min, max)] == [-49.4, -45.4]
+     and all(finals(pusher(m)).mean() > zero_torque("Pusher-v5", 30) for m in ("a2c", "a2c_entropy", "ppo"))),
     ("REINFORCE, one of\nthe five, trains at -84.8, below holding still",
      lambda: [m for m in PUSHER_PG if finals(pusher(m)).mean() < zero_torque("Pusher-v5", 30)]
      == ["reinforce"] and round(float(finals(pusher("reinforce")).mean()), 1) == -84.8),
