@@ -387,20 +387,29 @@ def trained_in(folders: list[Path], started: str) -> bool:
 
 
 def timing(jobs: list, started: str, seconds: float, n_workers: int) -> str:
-    """How long this command's training took, and when its policy-gradient and its DQN runs were
-    done (their JSONs' end times), as one line."""
+    """How long this command's training took, when its policy-gradient and its DQN runs were done,
+    and when each worker process was (the last end among the runs it trained), from their JSONs'
+    end times and processes, as one line."""
     start = dt.datetime.fromisoformat(started)
     done: dict[str, list[float]] = {"policy-gradient": [], "DQN": []}
+    by_worker: dict[tuple, float] = {}
     for job in jobs:
         if trained_since(job, started):
             info = json.loads(job.files.json.read_text())
             group = "DQN" if job.script == "dqn.py" else "policy-gradient"
-            done[group].append((dt.datetime.fromisoformat(info["end_time"]) - start).total_seconds())
+            ended = (dt.datetime.fromisoformat(info["end_time"]) - start).total_seconds()
+            done[group].append(ended)
+            worker = (info.get("host"), info.get("process"))
+            by_worker[worker] = max(ended, by_worker.get(worker, ended))
     trained = sum(map(len, done.values()))
     line = (f"{numerics.cpu_model()}, {n_workers} workers: {trained} of {len(jobs)} runs trained now, in "
             f"{minutes(seconds)}")
     parts = [f"the {plural(len(t), name + ' run')} {'was' if len(t) == 1 else 'were'} done after "
              f"{minutes(max(t))}" for name, t in done.items() if t]
+    if len(by_worker) > 1:
+        ends = [minutes(t) for t in sorted(by_worker.values())]
+        parts.append(f"its {len(ends)} worker processes were done after {', '.join(ends[:-1])} and "
+                     f"{ends[-1]}")
     return line + ("; " + ", ".join(parts) if parts else "") + "."
 
 

@@ -16,22 +16,33 @@ import reproduce
 import sweep
 
 
-def fake_job(tmp_path, script: str, seed: int, start: str, end: str) -> SimpleNamespace:
+def fake_job(tmp_path, script: str, seed: int, start: str, end: str, process: int = 7) -> SimpleNamespace:
     folder = tmp_path / script / str(seed)
     folder.mkdir(parents=True)
-    (folder / "seed.json").write_text(json.dumps({"start_time": start, "end_time": end}))
+    (folder / "seed.json").write_text(json.dumps({"start_time": start, "end_time": end, "host": "vm",
+                                                  "process": process}))
     return SimpleNamespace(script=script, files=SimpleNamespace(json=folder / "seed.json"))
 
 
 def test_the_timing_line_says_when_each_group_of_methods_was_done(tmp_path):
-    jobs = [fake_job(tmp_path, "a2c.py", 1, "2026-01-01T10:00:05+00:00", "2026-01-01T10:01:35+00:00"),
-            fake_job(tmp_path, "reinforce.py", 2, "2026-01-01T10:00:05+00:00", "2026-01-01T10:02:00+00:00"),
-            fake_job(tmp_path, "dqn.py", 3, "2026-01-01T10:00:06+00:00", "2026-01-01T10:05:30+00:00"),
-            fake_job(tmp_path, "dqn.py", 4, "2025-12-31T09:00:00+00:00", "2025-12-31T09:10:00+00:00")]
+    day, before = "2026-01-01T10:", "2025-12-31T09:"
+    jobs = [fake_job(tmp_path, "a2c.py", 1, day + "00:05+00:00", day + "01:35+00:00", 11),
+            fake_job(tmp_path, "reinforce.py", 2, day + "00:05+00:00", day + "02:00+00:00", 12),
+            fake_job(tmp_path, "dqn.py", 3, day + "00:06+00:00", day + "05:30+00:00", 12),
+            fake_job(tmp_path, "dqn.py", 4, before + "00:00+00:00", before + "10:00+00:00", 11)]
     line = reproduce.timing(jobs, "2026-01-01T10:00:00+00:00", 333.0, 2)
     assert "2 workers: 3 of 4 runs trained now, in 5 min 33 s" in line
     assert "the 2 policy-gradient runs were done after 2 min 00 s" in line  # the fourth ran earlier
     assert "the 1 DQN run was done after 5 min 30 s" in line
+    # process 11 trained only the first run this time (the fourth is older); 12 the second and third
+    assert line.endswith("its 2 worker processes were done after 1 min 35 s and 5 min 30 s.")
+
+
+def test_one_worker_process_has_no_line_of_its_own(tmp_path):
+    jobs = [fake_job(tmp_path, "a2c.py", 1, "2026-01-01T10:00:05+00:00", "2026-01-01T10:01:35+00:00"),
+            fake_job(tmp_path, "dqn.py", 3, "2026-01-01T10:00:06+00:00", "2026-01-01T10:05:30+00:00")]
+    line = reproduce.timing(jobs, "2026-01-01T10:00:00+00:00", 333.0, 1)
+    assert line.endswith("the 1 DQN run was done after 5 min 30 s.")
 
 
 def test_a_part_whose_runs_were_all_skipped_trained_nothing(tmp_path):

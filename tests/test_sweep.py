@@ -41,6 +41,7 @@ def test_a_local_sweep_writes_ordinary_runs_of_each_setting(local_sweep, tmp_pat
             info = read_json(root / "CartPole-v1" / setting / f"seed_{seed}.json")
             assert info["status"] == "completed" and info["algorithm"] == setting
             assert info["config"]["entropy_coef"] == coef and info["config"]["total_steps"] == 2000
+            assert info["process"] != os.getpid()  # the worker process that trained it (reproduce.timing)
     rows = sweep_rows(local_sweep)
     assert rows[SETTINGS[0], 42] != rows[SETTINGS[1], 42]  # the bonus changes the updates
     # a setting's run is the run of the script with that flag

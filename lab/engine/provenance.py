@@ -1,6 +1,6 @@
 """What a run's JSON records of what it is and where it came from: its identity (which names its
-folder and labels it), script, configuration, package versions, the code's commit, pinned numerics
-and host, written when it starts."""
+folder and labels it), script, configuration, package versions, the code's commit, pinned numerics,
+and the host and process that trained it, written when it starts."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from lab.files.writing import now
 from lab.planning import COMMITTED, Job
 
 import functools
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -55,6 +56,7 @@ def run_info(job: Job, numerics_state: dict) -> dict:
     """The content of a new run's JSON (``status`` running)."""
     return {"algorithm": job.algorithm, "identity": job.identity.record(), "script": job.script,
             "env_id": job.args.env_id, "seed": job.seed, "config": job.config(), "versions": versions(),
-            "commit": code_commit(), "numerics": numerics_state, "host": platform.node(), "status": "running",
+            "commit": code_commit(), "numerics": numerics_state, "host": platform.node(),
+            "process": os.getpid(), "status": "running",
             "start_time": now(), "end_time": None, "wall_seconds": None, "env_steps": 0,
             "episodes": 0, "error": None, "resumed_at_episode": []}
