@@ -3,38 +3,48 @@ signal to end at once."""
 
 from __future__ import annotations
 
-import ctypes
+import fcntl
 import os
+import select
 import signal
 import sys
 
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>: the signal a process gets when its parent ends
 
-
-def die_with(parent: int) -> None:
-    """End this process (SIGKILL) as soon as ``parent``, the command that started it, ends, killed
-    or not: a worker never outlives the command, whose locks on the runs end with it, so no second
-    command can take a run that a worker still writes. Linux's ``PR_SET_PDEATHSIG``; elsewhere the
-    worker's ``StopFlag`` notices at the next episode's end that its parent is gone."""
+def die_with(lifeline: int) -> None:
+    """End this process (SIGKILL) as soon as the command that started it ends, killed or not: a
+    worker never outlives the command, whose locks on the runs end with it, so no second command
+    can take a run that a worker still writes. ``lifeline`` is this worker's end of a pipe whose
+    other end the command alone holds and never writes to. The kernel closes that end as the
+    command ends, before its parent can see it has ended, and a pipe's last writer closing signals
+    the reader's owner (``O_ASYNC``): here SIGKILL (Linux's ``F_SETSIG``). That holds whoever the
+    worker's parent is. Elsewhere the worker's ``StopFlag`` notices at the next episode's end that
+    the pipe has closed."""
     if sys.platform != "linux":
         return
-    if ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
-        return  # refused: the StopFlag's poll remains
-    if os.getppid() != parent:  # it ended before the call
+    fcntl.fcntl(lifeline, fcntl.F_SETSIG, signal.SIGKILL)
+    fcntl.fcntl(lifeline, fcntl.F_SETOWN, os.getpid())
+    fcntl.fcntl(lifeline, fcntl.F_SETFL, fcntl.fcntl(lifeline, fcntl.F_GETFL) | os.O_ASYNC)
+    if closed(lifeline):  # it ended before the call
         os._exit(1)
+
+
+def closed(lifeline: int) -> bool:
+    """Whether the command's end of ``lifeline`` has closed: nothing is written to it, so the pipe
+    is readable only at its end of file."""
+    return bool(select.select([lifeline], [], [], 0)[0])
 
 
 class StopFlag:
     """Set by SIGINT or SIGTERM; the runs check it between episodes, and ``now`` (a second signal,
     to end at once) between steps. The handler only records the signal, and whoever runs the jobs
-    forwards the stop. With ``parent``, the flag is also set when that process is gone (a worker
-    whose command was killed). ``restore`` puts the previous handlers back."""
+    forwards the stop. With ``lifeline`` (``die_with``'s), the flag is also set when the command
+    is gone (a worker whose command was killed). ``restore`` puts the previous handlers back."""
 
     def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM),
-                 parent: int | None = None) -> None:
+                 lifeline: int | None = None) -> None:
         self.signal: int | None = None  # the first one
         self.count = 0
-        self._signals, self._parent = signals, parent
+        self._signals, self._lifeline = signals, lifeline
         self._previous: dict[int, object] = {}
 
     def install(self) -> None:
@@ -58,6 +68,6 @@ class StopFlag:
         return self.count >= 2
 
     def __call__(self) -> bool:
-        if self.signal is None and self._parent is not None and os.getppid() != self._parent:
+        if self.signal is None and self._lifeline is not None and closed(self._lifeline):
             self.signal = signal.SIGTERM  # the command that started this worker is gone
         return self.signal is not None

@@ -28,14 +28,15 @@ class Outcome:
 JobRunner = Callable[[list[Job], StopFlag], list[Outcome]]
 
 
-def _worker(channel: Connection, parent: int) -> None:
-    """A worker process of the command ``parent``: asks it for a batch over ``channel``, trains it,
-    and asks again, until it gets None or is asked to stop; it ends with the command. The channel
-    is its own: killed in the middle of a message, it breaks only that pipe (a queue shared by the
-    workers would stay locked, and every other worker's messages with it)."""
-    die_with(parent)
+def _worker(channel: Connection, lifeline: Connection) -> None:
+    """A worker process of a command: asks it for a batch over ``channel``, trains it, and asks
+    again, until it gets None or is asked to stop; it ends with the command (``die_with`` its
+    ``lifeline``). The channel is its own: killed in the middle of a message, it breaks only that
+    pipe (a queue shared by the workers would stay locked, and every other worker's messages with
+    it)."""
+    die_with(lifeline.fileno())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the command, which forwards it
-    stop = StopFlag((signal.SIGTERM,), parent=parent)
+    stop = StopFlag((signal.SIGTERM,), lifeline=lifeline.fileno())
     stop.install()
     while not stop():
         channel.send(("ready",))
@@ -84,12 +85,16 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
     before the end of file that says it exited, whether it did so in the middle of one or not."""
     ctx = mp.get_context("spawn")  # a fresh interpreter: no torch or OpenMP state inherited
     channels: dict[Connection, mp.process.BaseProcess] = {}
+    lifelines = []  # the ends that only this process holds: its exit ends the workers
     for _ in range(workers):
         here, there = ctx.Pipe()
-        process = ctx.Process(target=_worker, args=(there, os.getpid()), daemon=True)
+        theirs, ours = ctx.Pipe(duplex=False)
+        process = ctx.Process(target=_worker, args=(there, theirs), daemon=True)
         process.start()
         there.close()  # the worker's end is the worker's alone: its exit is an end of file here
+        theirs.close()
         channels[here] = process
+        lifelines.append(ours)
     waiting = list(range(len(tasks)))  # the batches not yet handed out, heaviest first
     given: dict[int, mp.process.BaseProcess] = {}  # batch number: the worker training it
     results: dict[int, Outcome] = {}
@@ -130,6 +135,8 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
                 progress.run_ended(event[2])
     for process in channels.values():
         process.join(timeout=5)
+    for lifeline in lifelines:  # after the joins: a worker still alive now is ended
+        lifeline.close()
     if not stop():  # not interrupted, yet runs are missing: their worker died (killed, out of memory)
         for number, indices in enumerate(tasks):
             for i in indices:
