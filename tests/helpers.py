@@ -62,6 +62,12 @@ def without_wall_time(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in row.items() if k != "wall_seconds"} for row in rows]
 
 
+def children(pid: int, named: str) -> list[int]:
+    """The child processes of ``pid`` whose command line holds ``named``."""
+    pids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    return [int(child) for child in pids if named in Path(f"/proc/{child}/cmdline").read_text()]
+
+
 def read_json(path: Path) -> dict:
     return json.loads(path.read_text())
 

@@ -19,6 +19,7 @@ import pytest
 import torch
 from helpers import (
     ROOT,
+    children,
     folder_of,
     read_json,
     read_rows,
@@ -130,10 +131,11 @@ def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, scr
 
 
 def worker_pids(proc: subprocess.Popen) -> list[int]:
-    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
-    return [int(pid) for pid in children
-            if "multiprocessing" in Path(f"/proc/{pid}/cmdline").read_text()
-            and "resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_text()]
+    """The workers of the command ``proc``: the children of its one fork server (forked from it,
+    they have its command line), itself a child of the command."""
+    servers = children(proc.pid, "multiprocessing.forkserver")
+    assert len(servers) == 1, servers
+    return children(servers[0], "multiprocessing.forkserver")
 
 
 def start_on_two_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[str], Path, list[int]]:

@@ -17,8 +17,8 @@ def die_with(lifeline: int) -> None:
     other end the command alone holds and never writes to. The kernel closes that end as the
     command ends, before its parent can see it has ended, and a pipe's last writer closing signals
     the reader's owner (``O_ASYNC``): here SIGKILL (Linux's ``F_SETSIG``). That holds whoever the
-    worker's parent is. Elsewhere the worker's ``StopFlag`` notices at the next episode's end that
-    the pipe has closed."""
+    worker's parent is (the fork server, ``lab.running.forkserver``). Elsewhere the worker's
+    ``StopFlag`` notices at the next episode's end that the pipe has closed."""
     if sys.platform != "linux":
         return
     fcntl.fcntl(lifeline, fcntl.F_SETSIG, signal.SIGKILL)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from lab import engine
 from lab.files.writing import now, write_json
 from lab.planning import Job, batches
+from lab.running.forkserver import workers_context
 from lab.running.progress import Progress
 from lab.running.signals import StopFlag, die_with
 
@@ -83,7 +84,7 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
     """Hand the batches ``tasks`` to ``workers`` processes, each as it asks for one, and gather how
     their runs end. Each worker has a pipe of its own, read to its end: its messages all arrive
     before the end of file that says it exited, whether it did so in the middle of one or not."""
-    ctx = mp.get_context("spawn")  # a fresh interpreter: no torch or OpenMP state inherited
+    ctx = workers_context()  # forked from a fresh interpreter's imports, with no thread
     channels: dict[Connection, mp.process.BaseProcess] = {}
     lifelines = []  # the ends that only this process holds: its exit ends the workers
     for _ in range(workers):

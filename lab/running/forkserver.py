@@ -1,0 +1,50 @@
+"""Where the worker processes come from: forked from a fork server (multiprocessing's
+``forkserver``), a fresh interpreter that imported what a worker needs once and runs no thread, so
+a command's workers pay one import of torch and numba's kernels between them, not one each. The
+server serves this process's later commands too (a test session, a notebook) while the
+environment and the lab's code are those it imported; else a fresh one replaces it. Where there
+is no fork server, each worker is spawned, a fresh interpreter of its own.
+
+multiprocessing has no public way to stop its server: ``_stop`` is private (the same from Python
+3.11 to 3.14); without it, the workers are spawned."""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import multiprocessing.forkserver
+import os
+from multiprocessing.context import BaseContext
+from pathlib import Path
+
+LAB = Path(__file__).resolve().parent.parent
+PRELOAD = ["lab", "lab.running.workers"]  # lab first, as in every entry point: it pins the numerics
+NOT_READ_AT_IMPORT = ("PYTEST_CURRENT_TEST",)  # rewritten by pytest for each test; no library reads it
+_SERVER = multiprocessing.forkserver._forkserver
+_USABLE = "forkserver" in mp.get_all_start_methods() and hasattr(_SERVER, "_stop")
+_started_with: tuple | None = None  # what the running server imported with
+
+
+def _now() -> tuple:
+    """What a server's imports depend on: the environment (what torch, NumPy and numba read as they
+    load, the pinning among it) and the lab's source files (their sizes and modification times)."""
+    environment = tuple(sorted((k, v) for k, v in os.environ.items() if k not in NOT_READ_AT_IMPORT))
+    code = tuple((str(path), path.stat().st_mtime_ns, path.stat().st_size)
+                 for path in sorted(LAB.rglob("*.py")))
+    return environment, code
+
+
+def workers_context() -> BaseContext:
+    """The context to start workers from: the fork server's (started, or replaced if stale), or
+    spawn's where there is none."""
+    global _started_with
+    if not _USABLE:
+        return mp.get_context("spawn")
+    now = _now()
+    if now != _started_with:
+        _SERVER._stop()  # none yet: nothing. Our workers of the last command have all ended
+        _SERVER.set_forkserver_preload(PRELOAD)
+    with contextlib.chdir(LAB.parent):  # the server imports lab from its working directory
+        _SERVER.ensure_running()  # the same server, or a new one (stopped above, or dead)
+    _started_with = now
+    return mp.get_context("forkserver")

@@ -1,0 +1,56 @@
+"""The workers' fork server (``lab.running.forkserver``): a child of this process that has imported
+torch and runs one thread when it forks, reused by this process's later commands, and replaced
+when the environment or the lab's code is no longer what it imported with."""
+
+from lab.running import forkserver
+
+import os
+import time
+from pathlib import Path
+
+from helpers import children, folder_of, read_json, run_in_process
+
+import a2c
+
+
+def server() -> int:
+    """This process's fork server."""
+    servers = children(os.getpid(), "multiprocessing.forkserver")
+    assert len(servers) == 1, servers
+    return servers[0]
+
+
+def test_the_server_imported_torch_runs_one_thread_and_serves_until_the_lab_changes():
+    context = forkserver.workers_context()
+    first = server()
+    process = context.Process(target=time.sleep, args=(0,))  # forked once the server's imports are done
+    process.start()
+    process.join()
+    assert process.exitcode == 0
+    assert "libtorch_cpu" in Path(f"/proc/{first}/maps").read_text()  # the preload did import torch
+    assert os.listdir(f"/proc/{first}/task") == [str(first)]  # no torch or OpenMP thread to fork
+    forkserver.workers_context()
+    assert server() == first  # the next command's workers come from the same server
+    source = forkserver.LAB / "wording.py"
+    times = source.stat()
+    try:
+        os.utime(source, ns=(times.st_atime_ns, times.st_mtime_ns + 10**9))  # as an edit would
+        forkserver.workers_context()
+        assert server() != first and not Path(f"/proc/{first}").exists()
+    finally:
+        os.utime(source, ns=(times.st_atime_ns, times.st_mtime_ns))
+
+
+def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monkeypatch):
+    """A command unpinned, with torch's default kernels asked for, after this process's server
+    started pinned: its workers' torch loaded those kernels (the pinned server would have given
+    them AVX2's), and the runs' JSON say so. (That pinned workers get AVX2's, test_numerics.)"""
+    forkserver.workers_context()
+    monkeypatch.setenv("PINNED_NUMERICS", "0")
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "default")
+    flags = ["--total-steps", "300", "--runs", "2", "--workers", "2", "--quiet", "--eval-every", "0",
+             "--final-eval-episodes", "0"]
+    assert run_in_process(a2c, *flags, "--results-dir", str(tmp_path)) == 0
+    for seed in (42, 43):
+        state = read_json(folder_of(a2c, tmp_path, *flags) / f"seed_{seed}.json")["numerics"]
+        assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
