@@ -163,10 +163,11 @@ def run_ablations(args, run_flags: list[str], readme: list[str]) -> int:
     return 0
 
 
-def method_jobs(script, argv: list[str]) -> list:
+def method_jobs(script, argv: list[str], script_parser=None) -> list:
     """The jobs of ``script`` run with ``argv``, in its method's folder whatever the flags (the
-    committed layout: <env-id>/<method>/, not the folder the flags that differ would name)."""
-    script_parser = script.parser()
+    committed layout: <env-id>/<method>/, not the folder the flags that differ would name);
+    ``script_parser`` is ``script.parser()`` if the caller has made it."""
+    script_parser = script_parser or script.parser()
     script_args = script_parser.parse_args(argv)
     identity = Identity(script_parser.results_name(script_args))
     return script_parser.jobs(script.train, script_args, identity=identity)
@@ -185,7 +186,7 @@ def beyond_cartpole_jobs(args) -> dict[str, list]:
             # the environment's flags for every method: a folder per method, as on CartPole
             jobs[env_id] += method_jobs(script, [
                 "--env-id", env_id, "--total-steps", str(steps), "--runs", str(args.seeds), "--seed",
-                str(args.seed), *running_flags(args), *known])
+                str(args.seed), *running_flags(args), *known], script_parser)
     return jobs
 
 
