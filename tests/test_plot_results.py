@@ -8,10 +8,11 @@ import re
 
 import numpy as np
 import pytest
-from helpers import run_in_process, run_script, write_run
+from helpers import run_in_process, write_run
 
 import a2c
 import plot_results as pr
+import reinforce
 
 FEW = ["--bootstrap-reps", "200"]  # resamples enough for the intervals these tests check
 
@@ -111,12 +112,12 @@ def test_missing_results_dir_is_a_usage_error(tmp_path, capsys):
 
 
 def test_end_to_end_two_algorithms_then_plot(tmp_path):
-    for script in ("reinforce.py", "a2c.py"):
-        result = run_script(script, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
-                            "--quiet", "--gzip", "--workers", "1")
-        assert result.returncode == 0, result.stderr
-    result = run_script("plot_results.py", *FEW, "--results-dir", str(tmp_path))
-    assert result.returncode == 0, result.stderr
+    """Two scripts train (gzipped CSVs), then plot_results draws them, each run as its command line
+    would, in this process (tests/test_quickstart.py runs the same steps as fresh interpreters)."""
+    for script in (reinforce, a2c):
+        assert run_in_process(script, "--total-steps", "3000", "--runs", "2", "--results-dir", str(tmp_path),
+                              "--quiet", "--gzip", "--workers", "1") == 0
+    assert pr.main([*FEW, "--results-dir", str(tmp_path)]) == 0
     figures = tmp_path / "CartPole-v1" / "figures"
     summary = read_summary(figures)
     # each in the folder its flags name (issue 32), and so in the summary
