@@ -377,7 +377,11 @@ def trained_since(job, started: str) -> bool:
 
 def started_since(run_json: Path, started: str) -> bool:
     """Whether the run of the JSON ``run_json`` started (not resumed) at ``started`` or later."""
-    info = json.loads(run_json.read_text())
+    return began_since(json.loads(run_json.read_text()), started)
+
+
+def began_since(info: dict, started: str) -> bool:
+    """``started_since`` for a run's JSON already read: ``info``."""
     return dt.datetime.fromisoformat(info["start_time"]) >= dt.datetime.fromisoformat(started)
 
 
@@ -395,8 +399,8 @@ def timing(jobs: list, started: str, seconds: float, n_workers: int) -> str:
     done: dict[str, list[float]] = {"policy-gradient": [], "DQN": []}
     by_worker: dict[tuple, float] = {}
     for job in jobs:
-        if trained_since(job, started):
-            info = json.loads(job.files.json.read_text())
+        info = json.loads(job.files.json.read_text())
+        if began_since(info, started):
             group = "DQN" if job.script == "dqn.py" else "policy-gradient"
             ended = (dt.datetime.fromisoformat(info["end_time"]) - start).total_seconds()
             done[group].append(ended)
