@@ -1,9 +1,11 @@
 """The workers' fork server (``lab.running.forkserver``): a child of this process that has imported
 torch and runs one thread when it forks, reused by this process's later commands, and replaced
-when the environment or the lab's code is no longer what it imported with."""
+when the environment or the lab's code is no longer what it imported with;
+and the workers' lifelines (``lab.running.signals.die_with``), which end them with their command."""
 
-from lab.running import forkserver
+from lab.running import forkserver, signals
 
+import errno
 import os
 import time
 from pathlib import Path
@@ -54,3 +56,22 @@ def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monk
     for seed in (42, 43):
         state = read_json(folder_of(a2c, tmp_path, *flags) / f"seed_{seed}.json")["numerics"]
         assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
+
+
+def test_a_refused_lifeline_leaves_the_poll(monkeypatch):
+    """Where the kernel refuses the lifeline's signal, the worker goes on, and its StopFlag still
+    notices when the command's end of the pipe closes."""
+    ours, theirs = os.pipe()
+
+    def refuse(*args):
+        raise OSError(errno.EINVAL, "refused")
+
+    monkeypatch.setattr(signals.fcntl, "fcntl", refuse)
+    try:
+        signals.die_with(ours)
+        stop = signals.StopFlag((), lifeline=ours)
+        assert not stop()
+        os.close(theirs)
+        assert stop()
+    finally:
+        os.close(ours)
