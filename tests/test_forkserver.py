@@ -3,13 +3,14 @@ torch and runs one thread when it forks, reused by this process's later commands
 when the environment or the lab's code is no longer what it imported with;
 and the workers' lifelines (``lab.running.signals.die_with``), which end them with their command."""
 
-from lab.running import forkserver, signals
+from lab.running import forkserver, signals, workers
 
 import errno
 import os
 import time
 from pathlib import Path
 
+import pytest
 from helpers import children, folder_of, read_json, run_in_process
 
 import a2c
@@ -75,3 +76,24 @@ def test_a_refused_lifeline_leaves_the_poll(monkeypatch):
         assert stop()
     finally:
         os.close(ours)
+
+
+def test_an_exception_while_the_workers_run_ends_them(monkeypatch):
+    """An exception in the command's loop (here from its wait for the workers' messages) ends
+    the workers, though its traceback keeps the pipes to them open, as a caller that handles it
+    would."""
+    parser = a2c.parser()
+    args = parser.parse_args(["--total-steps", "300", "--runs", "2", "--quiet"])
+    jobs = parser.jobs(a2c.train, args)
+
+    def broken(*_args, **_kwargs):
+        raise BrokenPipeError("broken")
+
+    monkeypatch.setattr(workers, "wait", broken)
+    with pytest.raises(BrokenPipeError) as raised:  # kept, and the traceback's frames with it
+        workers.run_jobs(jobs, 2, True, lambda: False)
+    deadline = time.monotonic() + 10
+    while children(server(), "multiprocessing.forkserver") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert children(server(), "multiprocessing.forkserver") == []
+    assert str(raised.value) == "broken"  # the caller gets the exception itself

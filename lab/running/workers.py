@@ -10,6 +10,7 @@ from lab.running.forkserver import workers_context
 from lab.running.progress import Progress
 from lab.running.signals import StopFlag, die_with
 
+import contextlib
 import json
 import multiprocessing as mp
 import os
@@ -86,21 +87,10 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
     before the end of file that says it exited, whether it did so in the middle of one or not."""
     ctx = workers_context()  # forked from a fresh interpreter's imports, with no thread
     channels: dict[Connection, mp.process.BaseProcess] = {}
-    lifelines = []  # the ends that only this process holds: its exit ends the workers
-    for _ in range(workers):
-        here, there = ctx.Pipe()
-        theirs, ours = ctx.Pipe(duplex=False)
-        process = ctx.Process(target=_worker, args=(there, theirs), daemon=True)
-        process.start()
-        there.close()  # the worker's end is the worker's alone: its exit is an end of file here
-        theirs.close()
-        channels[here] = process
-        lifelines.append(ours)
     waiting = list(range(len(tasks)))  # the batches not yet handed out, heaviest first
     given: dict[int, mp.process.BaseProcess] = {}  # batch number: the worker training it
     results: dict[int, Outcome] = {}
     forwarded = 0  # stop signals passed on to the workers: the first stops them, the second at once
-    open_channels = set(channels)
 
     def hand_out(channel: Connection) -> None:
         """A worker asks for a batch: the next one, or None (none left, or a stop)."""
@@ -114,30 +104,41 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
         if number is not None:
             given[number] = channels[channel]
 
-    while open_channels:
-        if stop() and forwarded < min(stop.count, 2):  # a signal to this process stops the workers too
-            for process in channels.values():
-                if process.is_alive() and process.pid is not None:
-                    os.kill(process.pid, signal.SIGTERM)
-            forwarded += 1
-        for channel in wait(list(open_channels), timeout=0.2):
-            try:
-                event = channel.recv()
-            except (EOFError, OSError):  # its worker exited, or was killed (perhaps within a message)
-                open_channels.discard(channel)
-                channel.close()
-                continue
-            if event[0] == "ready":
-                hand_out(channel)
-            elif event[0] == "progress":
-                progress.advance(event[1], event[2])
-            else:
-                results[event[1]] = Outcome(jobs[event[1]], event[2], event[3])
-                progress.run_ended(event[2])
-    for process in channels.values():
-        process.join(timeout=5)
-    for lifeline in lifelines:  # after the joins: a worker still alive now is ended
-        lifeline.close()
+    # the ends that only this process holds, closed however this ends (an exception too): that
+    # ends the workers still alive after the joins
+    with contextlib.ExitStack() as lifelines:
+        for _ in range(workers):
+            here, there = ctx.Pipe()
+            theirs, ours = ctx.Pipe(duplex=False)
+            lifelines.enter_context(ours)
+            process = ctx.Process(target=_worker, args=(there, theirs), daemon=True)
+            process.start()
+            there.close()  # the worker's end is the worker's alone: its exit is an end of file here
+            theirs.close()
+            channels[here] = process
+        open_channels = set(channels)
+        while open_channels:
+            if stop() and forwarded < min(stop.count, 2):  # a signal to this process stops the workers too
+                for process in channels.values():
+                    if process.is_alive() and process.pid is not None:
+                        os.kill(process.pid, signal.SIGTERM)
+                forwarded += 1
+            for channel in wait(list(open_channels), timeout=0.2):
+                try:
+                    event = channel.recv()
+                except (EOFError, OSError):  # its worker exited, or was killed (perhaps within a message)
+                    open_channels.discard(channel)
+                    channel.close()
+                    continue
+                if event[0] == "ready":
+                    hand_out(channel)
+                elif event[0] == "progress":
+                    progress.advance(event[1], event[2])
+                else:
+                    results[event[1]] = Outcome(jobs[event[1]], event[2], event[3])
+                    progress.run_ended(event[2])
+        for process in channels.values():
+            process.join(timeout=5)
     if not stop():  # not interrupted, yet runs are missing: their worker died (killed, out of memory)
         for number, indices in enumerate(tasks):
             for i in indices:
