@@ -59,6 +59,20 @@ def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monk
         assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
 
 
+def test_the_staleness_check_skips_hidden_names_and_files_gone_since_the_listing(tmp_path, monkeypatch):
+    """An editor's lock file (``.#x.py``, a link to nowhere), a notebook's copy in a hidden folder,
+    and a file that vanished as the lab was listed (here: another link to nowhere) are not the
+    lab's code, and break nothing."""
+    (tmp_path / "x.py").write_text("x = 1\n")
+    (tmp_path / ".#x.py").symlink_to("user@host.1234:1700000000")
+    (tmp_path / ".ipynb_checkpoints").mkdir()
+    (tmp_path / ".ipynb_checkpoints" / "x-checkpoint.py").write_text("x = 2\n")
+    (tmp_path / "gone.py").symlink_to(tmp_path / "nowhere.py")
+    monkeypatch.setattr(forkserver, "LAB", tmp_path)
+    _, code = forkserver._now()
+    assert [(Path(path).name, size) for path, _, size in code] == [("x.py", 6)]
+
+
 def test_a_refused_lifeline_leaves_the_poll(monkeypatch):
     """Where the kernel refuses the lifeline's signal, the worker goes on, and its StopFlag still
     notices when the command's end of the pipe closes."""

@@ -27,11 +27,20 @@ _started_with: tuple | None = None  # what the running server imported with
 
 def _now() -> tuple:
     """What a server's imports depend on: the environment (what torch, NumPy and numba read as they
-    load, the pinning among it) and the lab's source files (their sizes and modification times)."""
+    load, the pinning among it) and the lab's source files (their sizes and modification times).
+    Hidden names (an editor's lock file ``.#x.py``, often a link to nowhere; a notebook's
+    ``.ipynb_checkpoints``) are not the lab's code."""
     environment = tuple(sorted((k, v) for k, v in os.environ.items() if k not in NOT_READ_AT_IMPORT))
-    code = tuple((str(path), path.stat().st_mtime_ns, path.stat().st_size)
-                 for path in sorted(LAB.rglob("*.py")))
-    return environment, code
+    code = []
+    for path in sorted(LAB.rglob("*.py")):
+        if any(part.startswith(".") for part in path.relative_to(LAB).parts):
+            continue
+        try:
+            stat = path.stat()
+        except OSError:  # gone since the listing, or a link to nowhere: not imported either
+            continue
+        code.append((str(path), stat.st_mtime_ns, stat.st_size))
+    return environment, tuple(code)
 
 
 def workers_context() -> BaseContext:
