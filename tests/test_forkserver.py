@@ -1,6 +1,6 @@
 """The workers' fork server (``lab.running.forkserver``): a child of this process that has imported
 torch and runs one thread when it forks, reused by this process's later commands, and replaced
-when the environment or the lab's code is no longer what it imported with;
+when the environment or the lab's code is no longer what it imported with, when that hurts no one;
 and the workers' lifelines (``lab.running.signals.die_with``), which end them with their command."""
 
 from lab.running import forkserver, signals, workers
@@ -57,6 +57,35 @@ def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monk
     for seed in (42, 43):
         state = read_json(folder_of(a2c, tmp_path, *flags) / f"seed_{seed}.json")["numerics"]
         assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
+
+
+def test_a_server_this_module_did_not_start_is_left_alone(monkeypatch):
+    """Another's server (here: as if another part of this process had started it) has its own
+    preload and environment: the workers are spawned, and the server is neither used nor stopped."""
+    forkserver.workers_context()
+    first = server()
+    monkeypatch.setattr(forkserver, "_ours", None)
+    assert forkserver.workers_context().get_start_method() == "spawn"
+    assert server() == first
+
+
+def test_a_stale_server_with_a_live_process_is_not_stopped():
+    """Stopping a server waits for every process forked from it: a stale server with one alive is
+    left running, and that command's workers are spawned, at once."""
+    process = forkserver.workers_context().Process(target=time.sleep, args=(30,))
+    process.start()
+    first = server()
+    source = forkserver.LAB / "wording.py"
+    times = source.stat()
+    try:
+        os.utime(source, ns=(times.st_atime_ns, times.st_mtime_ns + 10**9))
+        began = time.monotonic()
+        assert forkserver.workers_context().get_start_method() == "spawn"
+        assert time.monotonic() - began < 5 and server() == first and process.is_alive()
+    finally:
+        os.utime(source, ns=(times.st_atime_ns, times.st_mtime_ns))
+        process.kill()
+        process.join()
 
 
 def test_the_staleness_check_skips_hidden_names_and_files_gone_since_the_listing(tmp_path, monkeypatch):

@@ -3,10 +3,19 @@
 a command's workers pay one import of torch and numba's kernels between them, not one each. The
 server serves this process's later commands too (a test session, a notebook) while the
 environment and the lab's code are those it imported; else a fresh one replaces it. Where there
-is no fork server, each worker is spawned, a fresh interpreter of its own.
+is no fork server that the lab may use (below), each worker is spawned, a fresh interpreter of its
+own.
 
-multiprocessing has no public way to stop its server: ``_stop`` is private (the same from Python
-3.11 to 3.14); without it, the workers are spawned."""
+multiprocessing has one fork server per process, shared with any other code of the process that
+starts processes by the forkserver method, and no public way to stop it: ``_stop`` is private (the
+same from Python 3.11 to 3.14; without it, the workers are spawned). Stopping it waits until every
+process forked from it has ended, since each holds the pipe whose closing ends the server, and
+those processes' exit codes are lost (they read 255). Hence the rules:
+- the workers use a server only if this module started it: one that other code started has its
+  preload and environment, not the lab's, and is theirs to stop; the workers are spawned instead;
+- a stale server is replaced only when no process forked from it is alive, the lab's or another's
+  (Linux's ``/proc/<pid>/task/<pid>/children``; where that cannot be read, it is never replaced);
+  else this command's workers are spawned."""
 
 from __future__ import annotations
 
@@ -22,7 +31,8 @@ PRELOAD = ["lab", "lab.running.workers"]  # lab first, as in every entry point: 
 NOT_READ_AT_IMPORT = ("PYTEST_CURRENT_TEST",)  # rewritten by pytest for each test; no library reads it
 _SERVER = multiprocessing.forkserver._forkserver
 _USABLE = "forkserver" in mp.get_all_start_methods() and hasattr(_SERVER, "_stop")
-_started_with: tuple | None = None  # what the running server imported with
+_ours: int | None = None  # the process id of the server this module started
+_started_with: tuple | None = None  # what that server imported with
 
 
 def _now() -> tuple:
@@ -43,17 +53,31 @@ def _now() -> tuple:
     return environment, tuple(code)
 
 
+def _busy(server: int) -> bool:
+    """Whether a process forked from ``server`` is alive (or that cannot be told)."""
+    try:
+        return bool(Path(f"/proc/{server}/task/{server}/children").read_text().split())
+    except OSError:
+        return True
+
+
 def workers_context() -> BaseContext:
     """The context to start workers from: the fork server's (started, or replaced if stale), or
-    spawn's where there is none."""
-    global _started_with
-    if not _USABLE:
+    spawn's (there is none, it is another's, or it is stale and busy)."""
+    global _started_with, _ours
+    if not _USABLE or _SERVER._forkserver_pid not in (None, _ours):
         return mp.get_context("spawn")
+    running = _SERVER._forkserver_pid
     now = _now()
-    if now != _started_with:
-        _SERVER._stop()  # none yet: nothing. Our workers of the last command have all ended
+    if running is not None and now != _started_with:
+        if _busy(running):
+            return mp.get_context("spawn")
+        _SERVER._stop()  # at once: nothing forked from it is alive
+        running = None
+    if running is None:
         _SERVER.set_forkserver_preload(PRELOAD)
     with contextlib.chdir(LAB.parent):  # the server imports lab from its working directory
         _SERVER.ensure_running()  # the same server, or a new one (stopped above, or dead)
+    _ours = _SERVER._forkserver_pid
     _started_with = now
     return mp.get_context("forkserver")
