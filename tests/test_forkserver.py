@@ -7,11 +7,12 @@ from lab.running import forkserver, signals, workers
 
 import errno
 import os
+import signal
 import time
 from pathlib import Path
 
 import pytest
-from helpers import children, folder_of, read_json, run_in_process
+from helpers import children, folder_of, read_json, run_in_process, start
 
 import a2c
 
@@ -59,6 +60,20 @@ def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monk
         assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
 
 
+def test_a_ctrl_c_while_the_server_imports_reaches_the_command_alone(tmp_path):
+    """A Ctrl-C (to the whole process group, as from a terminal) as the server has just started
+    importing: the server ignores it (it would print a KeyboardInterrupt and die, and the command
+    with it), and the command stops as on any Ctrl-C."""
+    proc = start("a2c.py", tmp_path, "--total-steps", "300", "--runs", "2", "--workers", "2",
+                 "--eval-every", "0", "--final-eval-episodes", "0", new_session=True)
+    deadline = time.monotonic() + 60
+    while not children(proc.pid, "multiprocessing.forkserver") and time.monotonic() < deadline:
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    assert "Traceback" not in proc.stderr.read()
+
+
 def test_a_server_this_module_did_not_start_is_left_alone(monkeypatch):
     """Another's server (here: as if another part of this process had started it) has its own
     preload and environment: the workers are spawned, and the server is neither used nor stopped."""
@@ -86,6 +101,26 @@ def test_a_stale_server_with_a_live_process_is_not_stopped():
         os.utime(source, ns=(times.st_atime_ns, times.st_mtime_ns))
         process.kill()
         process.join()
+
+
+def test_a_server_that_died_between_two_starts_is_restarted_from_the_project(tmp_path, monkeypatch):
+    """A command's server killed after its first worker started: the next worker's start restarts
+    it from the project's folder, not from the command's working directory, whose ``lab`` (here
+    one that leaves a mark) it would have imported instead."""
+    context = forkserver.workers_context()
+    first = server()
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / "__init__.py").write_text(
+        "from pathlib import Path\nPath(__file__).with_name('imported').touch()\n")
+    monkeypatch.chdir(tmp_path)
+    os.kill(first, signal.SIGKILL)
+    while Path(f"/proc/{first}/stat").read_text().split()[2] != "Z":  # dead, not yet waited for
+        time.sleep(0.01)
+    process = context.Process(target=os.getpid)
+    process.start()
+    process.join()
+    assert process.exitcode == 0 and not (tmp_path / "lab" / "imported").exists()
+    assert server() != first and "libtorch_cpu" in Path(f"/proc/{server()}/maps").read_text()
 
 
 def test_the_staleness_check_skips_hidden_names_and_files_gone_since_the_listing(tmp_path, monkeypatch):

@@ -15,14 +15,22 @@ those processes' exit codes are lost (they read 255). Hence the rules:
   preload and environment, not the lab's, and is theirs to stop; the workers are spawned instead;
 - a stale server is replaced only when no process forked from it is alive, the lab's or another's
   (Linux's ``/proc/<pid>/task/<pid>/children``; where that cannot be read, it is never replaced);
-  else this command's workers are spawned."""
+  else this command's workers are spawned;
+- the server is started, and restarted if it died between two workers' starts, from the project's
+  folder (in Python 3.11 it imports from its working directory, not from this process's
+  ``sys.path``, and an import that fails there is silent) and with SIGINT ignored: it inherits
+  that, so a Ctrl-C while it imports reaches the command alone (multiprocessing would ignore it in
+  the server only once the imports are done). A Ctrl-C in the start itself (about 10 ms) is lost;
+  the command gets the next one."""
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import multiprocessing.context
 import multiprocessing.forkserver
 import os
+import signal
 from multiprocessing.context import BaseContext
 from pathlib import Path
 
@@ -61,10 +69,38 @@ def _busy(server: int) -> bool:
         return True
 
 
+def _start() -> None:
+    """Start the server (if it is not running) from the project's folder, with SIGINT ignored."""
+    global _ours
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a handler of ours is not inherited; SIG_IGN is
+    try:
+        with contextlib.chdir(LAB.parent):
+            _SERVER.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    _ours = _SERVER._forkserver_pid
+
+
+class _Process(multiprocessing.context.ForkServerProcess):
+    """A forkserver process whose start restarts a server that died since the last start as
+    ``_start`` does; multiprocessing would restart it from this process's working directory,
+    whose ``lab`` it would then import, if it has one, and without the guard."""
+
+    @staticmethod
+    def _Popen(process_obj):
+        _start()
+        return multiprocessing.context.ForkServerProcess._Popen(process_obj)
+
+
+class _Context(multiprocessing.context.ForkServerContext):
+    """The forkserver method, with the server started as ``_start`` starts it."""
+    Process = _Process
+
+
 def workers_context() -> BaseContext:
     """The context to start workers from: the fork server's (started, or replaced if stale), or
     spawn's (there is none, it is another's, or it is stale and busy)."""
-    global _started_with, _ours
+    global _started_with
     if not _USABLE or _SERVER._forkserver_pid not in (None, _ours):
         return mp.get_context("spawn")
     running = _SERVER._forkserver_pid
@@ -76,8 +112,6 @@ def workers_context() -> BaseContext:
         running = None
     if running is None:
         _SERVER.set_forkserver_preload(PRELOAD)
-    with contextlib.chdir(LAB.parent):  # the server imports lab from its working directory
-        _SERVER.ensure_running()  # the same server, or a new one (stopped above, or dead)
-    _ours = _SERVER._forkserver_pid
+    _start()  # the same server, or a new one (stopped above, or dead)
     _started_with = now
-    return mp.get_context("forkserver")
+    return _Context()
