@@ -85,7 +85,7 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
     """Hand the batches ``tasks`` to ``workers`` processes, each as it asks for one, and gather how
     their runs end. Each worker has a pipe of its own, read to its end: its messages all arrive
     before the end of file that says it exited, whether it did so in the middle of one or not."""
-    ctx = workers_context()  # forked from a fresh interpreter's imports, with no thread
+    ctx = workers_context()  # forked from the fork server (no thread, torch imported), or spawned
     channels: dict[Connection, mp.process.BaseProcess] = {}
     waiting = list(range(len(tasks)))  # the batches not yet handed out, heaviest first
     given: dict[int, mp.process.BaseProcess] = {}  # batch number: the worker training it
