@@ -2,14 +2,22 @@
 reading what they write."""
 
 from lab import engine, launch
+from lab.running import forkserver
 
 import csv
 import gzip
 import json
+import os
+import runpy
+import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import time
+import weakref
 from pathlib import Path
+from types import SimpleNamespace
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -63,9 +71,17 @@ def without_wall_time(rows: list[dict]) -> list[dict]:
 
 
 def children(pid: int, named: str) -> list[int]:
-    """The child processes of ``pid`` whose command line holds ``named``."""
+    """The child processes of ``pid`` whose command line holds ``named`` (one that ends meanwhile is
+    not counted)."""
     pids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
-    return [int(child) for child in pids if named in Path(f"/proc/{child}/cmdline").read_text()]
+    found = []
+    for child in pids:
+        try:
+            if named in Path(f"/proc/{child}/cmdline").read_text():
+                found.append(int(child))
+        except OSError:  # it ended between the listing and the reading
+            pass
+    return found
 
 
 def read_json(path: Path) -> dict:
@@ -95,12 +111,101 @@ def write_run(root, algorithm, seed, returns, total_steps, status="completed", g
     return folder
 
 
-def start(script: str, results: Path, *extra: str, new_session: bool = False) -> subprocess.Popen:
-    """``python <script> --results-dir results --quiet extra...`` in the background. With
-    ``new_session``, in a process group of its own (to signal it and its workers, as a terminal does)."""
-    return subprocess.Popen([sys.executable, str(ROOT / script), "--results-dir", str(results), "--quiet",
-                             *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=new_session)
+class Command:
+    """A command started by ``start``, as ``subprocess.Popen`` shows one: its ``pid``, ``send_signal``,
+    ``kill``, ``poll``, ``wait`` (``subprocess.TimeoutExpired`` if it lives on), ``returncode``, and
+    what it printed (``stdout.read()``, ``stderr.read()``) once it has ended."""
+
+    def __init__(self, process, output: Path) -> None:
+        self._process, self._output = process, output
+        self.stdout = SimpleNamespace(read=lambda: (output / "stdout").read_text())
+        self.stderr = SimpleNamespace(read=lambda: (output / "stderr").read_text())
+        weakref.finalize(self, _end, process, output)  # a test that failed leaves none behind
+
+    @property
+    def pid(self) -> int:
+        return self._process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self._process.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        if self._process.exitcode is None:
+            raise subprocess.TimeoutExpired(self._process.name, timeout)
+        return self._process.exitcode
+
+
+def _end(process, output: Path) -> None:
+    if process.exitcode is None:
+        process.kill()
+        process.join()
+    shutil.rmtree(output, ignore_errors=True)
+
+
+def _command(argv: list[str], output: Path, new_session: bool, environment: dict[str, str]) -> None:
+    """``python *argv`` in the project's folder, in this process (a child forked for it), printing
+    into ``output``'s files: the script runs as ``__main__``, with the signal handlers, working
+    folder, ``sys.argv`` and ``sys.path[0]`` that a fresh interpreter would give it."""
+    if new_session:
+        os.setsid()
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        os.dup2(os.open(output / name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.environ.update(environment)
+    os.chdir(ROOT)
+    sys.path.insert(0, str(ROOT))  # the script's folder (or, for -c, the working one) first
+    if argv[0] == "-c":
+        sys.argv = ["-c", *argv[2:]]
+        exec(compile(argv[1], "<string>", "exec"), {"__name__": "__main__"})
+    else:
+        sys.argv = [str(ROOT / argv[0]), *argv[1:]]
+        runpy.run_path(sys.argv[0], run_name="__main__")
+
+
+def start(script: str, results: Path, *extra: str, new_session: bool = False) -> Command:
+    """``python <script> --results-dir results --quiet extra...`` in the background, a process of its
+    own (``launch``). With ``new_session``, in a process group of its own (to signal it and its
+    workers, as a terminal does)."""
+    return launch_command([script, "--results-dir", str(results), "--quiet", *extra], new_session=new_session)
+
+
+def launch_command(argv: list[str], new_session: bool = False, environment: dict[str, str] | None = None
+                   ) -> Command:
+    """``python *argv`` (a script and its flags, or ``-c`` and code) in the project's folder, in the
+    background: a process of its own, as a command is, forked from the lab's fork server, whose
+    imports (torch, numba's kernels, the lab) are done, instead of a fresh interpreter that makes
+    them again (about 3 s). What a test of a command checks (its signals, its exit status, its
+    workers, its files and locks) is that process's; the fresh interpreter's start is checked by
+    the tests that run one (``run_script``, the quick start). With ``environment``, set in it."""
+    output = Path(tempfile.mkdtemp(prefix="command-"))
+    process = forkserver.workers_context().Process(  # not a daemon: a command has workers
+        target=_command, args=(argv, output, new_session, environment or {}))
+    process.start()
+    return Command(process, output)
+
+
+def run_command(*argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    """``python *argv`` in the project's folder, a process of its own (``launch_command``), to its end:
+    its exit status and what it printed."""
+    command = launch_command(list(argv))
+    try:
+        command.wait(timeout)
+    finally:
+        if command.poll() is None:
+            command.kill()
+    return subprocess.CompletedProcess(argv, command.returncode, command.stdout.read(), command.stderr.read())
 
 
 def wait_for_rows(csv_paths: list[Path], rows: int, timeout: float = 120) -> None:

@@ -1,9 +1,10 @@
 """Runs that lose at most a checkpoint's worth to a kill, a second command that never touches a live
 run, a second Ctrl-C, and faults while a run starts or finishes: through the command line, with
 real signals and real second processes. The commands that are signalled or killed are processes of
-their own; those that only resume what they left, or meet a damaged file, run in this process
-(``helpers.run_in_process``: what the script's ``__main__`` does), which spares an interpreter's
-start each."""
+their own, forked from the lab's fork server with their imports done (``helpers.start``: the
+script as ``__main__``, its flags in ``sys.argv``); those that only resume what they left, or meet a
+damaged file, run in this process (``helpers.run_in_process``). Either spares an interpreter's
+start each; the quick start's test runs the scripts as fresh interpreters."""
 
 from lab import engine, launch
 
@@ -11,20 +12,20 @@ import argparse
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import torch
 from helpers import (
-    ROOT,
+    Command,
     children,
     folder_of,
+    launch_command,
     read_json,
     read_rows,
+    run_command,
     run_in_process,
-    run_script,
     start,
     stop,
     wait_for_rows,
@@ -130,7 +131,7 @@ def test_a_killed_command_resumes_from_its_last_checkpoint_exactly(tmp_path, scr
     assert rows_of(folder) == uninterrupted(script)
 
 
-def worker_pids(proc: subprocess.Popen) -> list[int]:
+def worker_pids(proc: Command) -> list[int]:
     """The workers of the command ``proc``: the children of its one fork server (forked from it,
     they have its command line), itself a child of the command."""
     servers = children(proc.pid, "multiprocessing.forkserver")
@@ -138,7 +139,7 @@ def worker_pids(proc: subprocess.Popen) -> list[int]:
     return children(servers[0], "multiprocessing.forkserver")
 
 
-def start_on_two_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[str], Path, list[int]]:
+def start_on_two_workers(tmp_path: Path) -> tuple[Command, list[str], Path, list[int]]:
     """The A2C batch of ``KILLABLE`` on two workers, checkpointed often, once both runs have 20 rows:
     the command, its flags, its runs' folder and its workers' pids."""
     flags = [*KILLABLE["a2c"][3], *BATCH[:-1], "2", "--checkpoint-every", "0.05"]
@@ -178,8 +179,7 @@ def test_a_worker_killed_in_the_middle_of_a_message_leaves_the_others_to_complet
              "--eval-every", "0", "--final-eval-episodes", "0", "--results-dir", str(tmp_path), "--quiet"]
     code = ("import sys; sys.path.insert(0, 'tests'); from lab import launch; import a2c, dies_mid_send; "
             f"sys.exit(launch.run(dies_mid_send.train, a2c.parser(), {flags!r}))")
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "DIE_MID_SEND": kind})
+    proc = launch_command(["-c", code], environment={"DIE_MID_SEND": kind})
     folder = folder_of(a2c, tmp_path, *flags)
     deadline, other = time.monotonic() + 600, folder / "seed_43.json"
     while proc.poll() is None and time.monotonic() < deadline:  # once the other run is done, a minute more
@@ -238,7 +238,7 @@ def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path, caps
     csv = folder / "seed_42.csv"
     wait_for_rows([csv, folder / "seed_43.csv"], 20)
     inode, first_rows = csv.stat().st_ino, read_rows(csv)[:20]
-    second = run_script("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)  # a real second process
+    second = run_command("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)  # a real second process
     lines = second.stderr.strip().splitlines()
     assert second.returncode == 2 and len(lines) == 1, second.stderr
     assert f"a2c seed 42 is live in process {proc.pid} " in lines[0]
