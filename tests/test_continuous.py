@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from helpers import ROOT, folder_of, make_runs, read_json, read_rows, run_in_process, run_script
+from helpers import ROOT, folder_of, make_runs, read_json, read_rows, run_command, run_in_process
 from torch.distributions import Normal
 
 import a2c
@@ -121,7 +121,7 @@ def test_a2c_with_entropy_runs_on_the_other_supported_environments(tmp_path, env
 
 
 def test_a2c_with_entropy_runs_on_lunarlandercontinuous_from_the_command_line(tmp_path):
-    done = run_script("a2c_entropy.py", "--env-id", "LunarLanderContinuous-v3", "--runs", "1",
+    done = run_command("a2c_entropy.py", "--env-id", "LunarLanderContinuous-v3", "--runs", "1",
                       "--total-steps", "1000", "--hidden-size", "16", "--quiet", "--final-eval-episodes", "1",
                       "--results-dir", str(tmp_path))
     assert done.returncode == 0, done.stderr

@@ -7,7 +7,7 @@ import sys
 import time
 
 import pytest
-from helpers import ROOT, read_json, read_rows, run_in_process, without_wall_time
+from helpers import launch_command, read_json, read_rows, run_in_process, without_wall_time
 
 import a2c_entropy
 import sweep
@@ -102,9 +102,8 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
     # 30,000 steps, interrupted after 20 episodes (a few hundred steps): the SIGINT lands long before
     # the end even on an idle core, where 12,000 steps once ended before it
     flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "30000", "--quiet"]
-    command = [sys.executable, str(ROOT / "sweep.py"), *flags, "--ray", cluster.address,
-               "--results-dir", str(tmp_path / "ray")]
-    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = launch_command(["sweep.py", *flags, "--ray", cluster.address, "--results-dir",
+                           str(tmp_path / "ray")])  # a command of its own, to interrupt
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         csvs = list(node.glob("*/CartPole-v1/*/seed_42.csv"))
@@ -167,9 +166,8 @@ def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_p
     (The last test of the cluster: it loses its worker node.)"""
     cluster, worker, _ = ray_cluster
     assert sweep.main([*SLOW_GRID, "--results-dir", str(tmp_path / "local"), "--workers", "2"]) == 0
-    command = [sys.executable, str(ROOT / "sweep.py"), *SLOW_GRID, "--ray", cluster.address,
-               "--results-dir", str(tmp_path / "ray")]
-    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = launch_command(["sweep.py", *SLOW_GRID, "--ray", cluster.address, "--results-dir",
+                           str(tmp_path / "ray")])
     deadline = time.monotonic() + 300
     while not ray_tasks_on(worker) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.05)
