@@ -60,17 +60,18 @@ def test_workers_load_torch_with_the_environment_of_their_command(tmp_path, monk
         assert (state["pinned"], state["torch_capability"]) == (False, "DEFAULT")
 
 
-def test_a_ctrl_c_while_the_server_imports_reaches_the_command_alone(tmp_path):
-    """A Ctrl-C (to the whole process group, as from a terminal) as the server has just started
-    importing: the server ignores it (it would print a KeyboardInterrupt and die, and the command
-    with it), and the command stops as on any Ctrl-C."""
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_stop_while_the_server_imports_reaches_the_command_alone(tmp_path, sig, status):
+    """A Ctrl-C or a SIGTERM to the whole process group (a terminal, a job's scheduler) as the
+    server has just started importing: the server ignores it (it would die, and the command's
+    next worker start with it, in a traceback), and the command stops as on any other."""
     proc = start("a2c.py", tmp_path, "--total-steps", "300", "--runs", "2", "--workers", "2",
                  "--eval-every", "0", "--final-eval-episodes", "0", new_session=True)
     deadline = time.monotonic() + 60
     while not children(proc.pid, "multiprocessing.forkserver") and time.monotonic() < deadline:
         time.sleep(0.005)
-    os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=60) == 130
+    os.killpg(proc.pid, sig)
+    assert proc.wait(timeout=60) == status
     assert "Traceback" not in proc.stderr.read()
 
 

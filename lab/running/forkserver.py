@@ -18,10 +18,11 @@ those processes' exit codes are lost (they read 255). Hence the rules:
   else this command's workers are spawned;
 - the server is started, and restarted if it died between two workers' starts, from the project's
   folder (in Python 3.11 it imports from its working directory, not from this process's
-  ``sys.path``, and an import that fails there is silent) and with SIGINT ignored: it inherits
-  that, so a Ctrl-C while it imports reaches the command alone (multiprocessing would ignore it in
-  the server only once the imports are done). A Ctrl-C in the start itself (about 10 ms) is lost;
-  the command gets the next one."""
+  ``sys.path``, and an import that fails there is silent) and with SIGINT and SIGTERM ignored: it
+  inherits that, so a Ctrl-C or a SIGTERM to the process group while it imports reaches the
+  command alone (multiprocessing would ignore SIGINT in the server only once the imports are
+  done, and SIGTERM never). A signal in the start itself (about 10 ms) is lost; the command gets
+  the next one."""
 
 from __future__ import annotations
 
@@ -70,14 +71,21 @@ def _busy(server: int) -> bool:
 
 
 def _start() -> None:
-    """Start the server (if it is not running) from the project's folder, with SIGINT ignored."""
+    """Start the server (if it is not running) from the project's folder, with SIGINT and SIGTERM
+    ignored: it inherits that (a handler of ours it would not), so a Ctrl-C or a SIGTERM to the
+    whole process group (a terminal, a scheduler ending a job) while it imports reaches the
+    command alone, which stops as on any other, instead of killing the server and failing the
+    command's next worker start with a traceback. Its workers handle SIGTERM (their ``StopFlag``)."""
     global _ours
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a handler of ours is not inherited; SIG_IGN is
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in signals}
     try:
-        with contextlib.chdir(LAB.parent):
+        with contextlib.chdir(LAB.parent):  # this process's, for the few milliseconds of the start
             _SERVER.ensure_running()
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            if handler is not None:  # None: a handler set outside Python, which it cannot put back
+                signal.signal(sig, handler)
     _ours = _SERVER._forkserver_pid
 
 
