@@ -156,11 +156,13 @@ def _end(process, output: Path) -> None:
 def _command(argv: list[str], output: Path, new_session: bool, environment: dict[str, str]) -> None:
     """``python *argv`` in the project's folder, in this process (a child forked for it), printing
     into ``output``'s files: the script runs as ``__main__``, with the signal handlers, working
-    folder, ``sys.argv`` and ``sys.path[0]`` that a fresh interpreter would give it."""
+    folder, ``sys.argv`` and first ``sys.path`` entry that a fresh interpreter would give it."""
     if new_session:
         os.setsid()
     for fd, name in ((1, "stdout"), (2, "stderr")):
-        os.dup2(os.open(output / name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
+        opened = os.open(output / name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(opened, fd)
+        os.close(opened)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     os.environ.update(environment)
@@ -186,13 +188,24 @@ def launch_command(argv: list[str], new_session: bool = False, environment: dict
     """``python *argv`` (a script and its flags, or ``-c`` and code) in the project's folder, in the
     background: a process of its own, as a command is, forked from the lab's fork server, whose
     imports (torch, numba's kernels, the lab) are done, instead of a fresh interpreter that makes
-    them again (about 3 s). What a test of a command checks (its signals, its exit status, its
-    workers, its files and locks) is that process's; the fresh interpreter's start is checked by
-    the tests that run one (``run_script``, the quick start). With ``environment``, set in it."""
+    them again (about 3 s). What a test of a command's run checks (its signals, its exit status,
+    its workers, the files and locks of its runs) is that process's. What it is not: a fresh
+    interpreter. What the imports print went to the server's output, not the command's; the
+    command ends by ``os._exit`` (no atexit handlers, no finalization), and a KeyboardInterrupt
+    it lets out ends it with exit 1 and a traceback, where a fresh interpreter dies of the
+    SIGINT; its ``sys.path`` is this process's, with the project's folder first. So a test of
+    what a user sees from a fresh ``python`` (its output, its start) uses ``run_script``, as the
+    quick start's does. ``environment`` is set before the script runs but after the imports: only
+    for variables read at run time."""
+    context = forkserver.workers_context()
     output = Path(tempfile.mkdtemp(prefix="command-"))
-    process = forkserver.workers_context().Process(  # not a daemon: a command has workers
+    process = context.Process(  # not a daemon: a command has workers
         target=_command, args=(argv, output, new_session, environment or {}))
-    process.start()
+    try:
+        process.start()
+    except BaseException:
+        shutil.rmtree(output, ignore_errors=True)
+        raise
     return Command(process, output)
 
 

@@ -2,9 +2,9 @@
 run, a second Ctrl-C, and faults while a run starts or finishes: through the command line, with
 real signals and real second processes. The commands that are signalled or killed are processes of
 their own, forked from the lab's fork server with their imports done (``helpers.start``: the
-script as ``__main__``, its flags in ``sys.argv``); those that only resume what they left, or meet a
-damaged file, run in this process (``helpers.run_in_process``). Either spares an interpreter's
-start each; the quick start's test runs the scripts as fresh interpreters."""
+script as ``__main__``, its flags in ``sys.argv``; how that differs from a fresh interpreter,
+``helpers.launch_command``); those that only resume what they left, or meet a damaged file, run in
+this process (``helpers.run_in_process``). Either spares an interpreter's start each."""
 
 from lab import engine, launch
 

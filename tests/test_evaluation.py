@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from helpers import folder_of, read_json, read_rows, run_command, run_in_process, without_wall_time
+from helpers import folder_of, read_json, read_rows, run_in_process, run_script, without_wall_time
 from torch import nn
 
 import a2c
@@ -192,7 +192,7 @@ def test_bad_input_is_one_line_and_exit_2(trained, capsys, make_args, named):
 
 
 def test_bad_input_through_the_command_line_has_no_traceback(trained):
-    result = run_command("evaluate.py", str(folder(trained, "with", "a2c") / "seed_42.json"))
+    result = run_script("evaluate.py", str(folder(trained, "with", "a2c") / "seed_42.json"))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 

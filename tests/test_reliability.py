@@ -18,8 +18,8 @@ from helpers import (
     folder_of,
     read_json,
     read_rows,
-    run_command,
     run_in_process,
+    run_script,
     start,
     stop,
     wait_for_rows,
@@ -71,7 +71,8 @@ def test_bad_flag_one_line_exit_2_nothing_written(tmp_path, capsys, script, flag
 
 
 def test_a_bad_flag_through_the_command_line_is_one_line_and_no_traceback(tmp_path):
-    result = run_command("a2c.py", "--lr", "abc", "--results-dir", str(tmp_path / "results"))
+    # a fresh interpreter (not helpers.run_command): what a user sees includes what the imports print
+    result = run_script("a2c.py", "--lr", "abc", "--results-dir", str(tmp_path / "results"))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "--lr" in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "results").exists()
@@ -248,7 +249,7 @@ def test_each_help_has_an_example_and_takes_no_abbreviation():
                 evaluate.build_parser()]
     for parser in parsers:
         assert not parser.allow_abbrev and f"python {parser.prog}" in parser.format_help(), parser.prog
-    result = run_command("a2c.py", "--total-step", "100", "--runs", "1", "--quiet")
+    result = run_script("a2c.py", "--total-step", "100", "--runs", "1", "--quiet")
     assert result.returncode == 2 and "--total-step" in result.stderr and "Traceback" not in result.stderr
 
 
