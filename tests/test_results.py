@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.lib.stride_tricks import sliding_window_view
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
@@ -237,9 +238,16 @@ def auc_by_hand(name: str, runs: loading.AlgorithmRuns | None = None, steps: int
     (the runs of ``name`` on CartPole-v1 unless ``runs`` are given)."""
     grid, areas = np.linspace(0, steps, 500), []
     for r in (runs or method(name)).runs:
-        smoothed = [r.returns[max(0, i - 49):i + 1].mean() for i in range(len(r.returns))]
-        areas.append(np.interp(grid, r.env_steps, smoothed).mean())
+        areas.append(np.interp(grid, r.env_steps, trailing_means(r.returns, 50)).mean())
     return float(np.mean(areas))
+
+
+def trailing_means(returns: np.ndarray, window: int) -> np.ndarray:
+    """Entry i: the mean of episodes max(0, i - window + 1) .. i, each window's own mean (NumPy's
+    sliding windows; lab.analysis.metrics differences a running sum)."""
+    head = [returns[:i + 1].mean() for i in range(min(window - 1, len(returns)))]
+    full = sliding_window_view(returns, window).mean(axis=1) if len(returns) >= window else []
+    return np.concatenate([head, full])
 
 
 ORDERED = [c.text for c in catalogue.CLAIMS if c.ordered and c.report]
