@@ -7,7 +7,7 @@ import sys
 import time
 
 import pytest
-from helpers import launch_command, read_json, read_rows, run_in_process, without_wall_time
+from helpers import launch_command, read_json, read_rows, run_in_process, run_python, without_wall_time
 
 import a2c_entropy
 import sweep
@@ -191,6 +191,13 @@ def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_p
             assert without_wall_time(read_rows(root / setting / f"seed_{seed}.csv")) == \
                 without_wall_time(read_rows(local / setting / f"seed_{seed}.csv"))
     assert not list((tmp_path / "ray").rglob("*.tmp")) and not list((tmp_path / "ray").rglob("*.ckpt"))
+
+
+def test_the_ray_actors_module_loads_no_torch():
+    """A sweep's actor process loads its class's module: that must not wait on torch's import, as the
+    tasks' processes do (a fresh interpreter; this one has torch)."""
+    code = "import sys, lab.running.ray_coordinator; print(sorted({'torch', 'numba'} & set(sys.modules)))"
+    assert run_python(code).stdout.strip() == "[]"
 
 
 def test_ray_address_where_nothing_listens_is_a_quick_one_line_error(tmp_path, capsys, monkeypatch):

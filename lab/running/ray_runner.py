@@ -10,6 +10,7 @@ from lab import engine, numerics
 from lab.files.writing import write_json
 from lab.planning import Job, batches
 from lab.running.progress import Progress
+from lab.running.ray_coordinator import Coordinator
 from lab.running.signals import StopFlag
 from lab.running.workers import Outcome
 
@@ -69,26 +70,6 @@ def packaging_settings():
 
 class RayError(Exception):
     """A sweep cannot run on Ray (the cluster is unreachable)."""
-
-
-class Coordinator:
-    """A Ray actor between the sweep and its tasks: progress goes up, a stop request goes down."""
-
-    def __init__(self) -> None:
-        self.stop, self.progress = False, []
-
-    def report(self, steps: int, returns: list[float]) -> None:
-        self.progress.append((steps, returns))
-
-    def drain(self) -> list[tuple[int, list[float]]]:
-        progress, self.progress = self.progress, []
-        return progress
-
-    def request_stop(self) -> None:
-        self.stop = True
-
-    def stop_requested(self) -> bool:
-        return self.stop
 
 
 class RemoteStop:
