@@ -23,6 +23,18 @@ def runs(root, name, finals, seeds=(42, 43, 44, 45, 46), noise_seed=0):
         write_run(root, name, seed, [*early, *late], total_steps=1)
 
 
+@pytest.mark.parametrize("text, expected", [
+    ("episode,return,wall_seconds\n1,10.0,0.512\n2,12.0,0.734\n", ["episode,return", "1,10.0", "2,12.0"]),
+    ("episode,wall_seconds,return\n1,0.512,10.0\n", ["episode,return", "1,10.0"]),  # not last
+    ("episode,return,wall_seconds\n1,10.0,0.512,7\n", ["episode,return", "1,10.0,7"]),  # a field too many
+    ("episode,return\n1,10.0\n", ["episode,return", "1,10.0"]),  # no wall time
+])
+def test_rows_leave_out_the_wall_time_and_nothing_else(tmp_path, text, expected):
+    path = tmp_path / "seed_42.csv"
+    path.write_text(text)
+    assert compare.rows(path) == expected
+
+
 def test_identical_runs_are_identical(tmp_path):
     runs(tmp_path / "committed", "a2c", [300, 320, 310, 290, 305])
     shutil.copytree(tmp_path / "committed", tmp_path / "reproduced")
