@@ -20,9 +20,9 @@ COMMITTED = Path(__file__).resolve().parent.parent / "results"  # the committed 
 # the longest modules (pytest --durations), first: pytest-xdist hands whole modules to its workers
 # in this order (pyproject's --no-loadscope-reorder), so that they finish together rather than one
 # waiting on a long module dealt last
-LONGEST_FIRST = ("test_sweep", "test_crashes", "test_documented_commands", "test_results", "test_scripts",
-                 "test_durability", "test_quickstart", "test_numerics", "test_plot_results",
-                 "test_reliability", "test_dqn", "test_continuous", "test_evaluation")
+LONGEST_FIRST = ("test_sweep", "test_crashes", "test_results", "test_documented_commands", "test_scripts",
+                 "test_quickstart", "test_forkserver", "test_plot_results", "test_numerics",
+                 "test_reliability", "test_dqn", "test_durability", "test_continuous", "test_evaluation")
 
 
 @pytest.fixture(scope="session", autouse=True)
