@@ -27,6 +27,8 @@ def runs(root, name, finals, seeds=(42, 43, 44, 45, 46), noise_seed=0):
     ("episode,return,wall_seconds\n1,10.0,0.512\n2,12.0,0.734\n", ["episode,return", "1,10.0", "2,12.0"]),
     ("episode,wall_seconds,return\n1,0.512,10.0\n", ["episode,return", "1,10.0"]),  # not last
     ("episode,return,wall_seconds\n1,10.0,0.512,7\n", ["episode,return", "1,10.0,7"]),  # a field too many
+    ("episode,return,wall_seconds\n1,10.0,0.512,7\n2,12.0\n",  # one too many, one short: as many in all
+     ["episode,return", "1,10.0,7", "2,12.0"]),
     ("episode,return\n1,10.0\n", ["episode,return", "1,10.0"]),  # no wall time
 ])
 def test_rows_leave_out_the_wall_time_and_nothing_else(tmp_path, text, expected):

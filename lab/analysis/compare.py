@@ -71,14 +71,14 @@ def rows(path: Path) -> list[str]:
     """A run's CSV lines, the header first, each without its wall_seconds field (the only field
     that may differ). The field is the last (``lab.files.record``): each line is cut at its last
     comma, where every line has the header's fields, rather than split whole (a run has thousands
-    of lines; the cut takes a sixth of the split's time)."""
+    of lines; the count and the cut take a third of the split's time)."""
     text = read_csv_text(path)
     lines = text.splitlines()
     header = lines[0].split(",") if lines else []
     if "wall_seconds" not in header:
         return lines
     wall = header.index("wall_seconds")
-    if wall == len(header) - 1 and text.count(",") == len(lines) * wall:
+    if wall == len(header) - 1 and all(line.count(",") == wall for line in lines):
         return [line.rpartition(",")[0] for line in lines]
     return [",".join(f for i, f in enumerate(line.split(",")) if i != wall) for line in lines]
 
