@@ -238,7 +238,8 @@ def test_a_second_command_is_refused_and_never_touches_a_live_run(tmp_path, caps
     csv = folder / "seed_42.csv"
     wait_for_rows([csv, folder / "seed_43.csv"], 20)
     inode, first_rows = csv.stat().st_ino, read_rows(csv)[:20]
-    second = run_command("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)  # a real second process
+    # a real second process (forked: what its imports print, test_reliability's fresh command sees)
+    second = run_command("a2c.py", "--results-dir", str(tmp_path), "--quiet", *flags)
     lines = second.stderr.strip().splitlines()
     assert second.returncode == 2 and len(lines) == 1, second.stderr
     assert f"a2c seed 42 is live in process {proc.pid} " in lines[0]

@@ -77,15 +77,15 @@ def _start() -> None:
     command alone, which stops as on any other, instead of killing the server and failing the
     command's next worker start with a traceback. Its workers handle SIGTERM (their ``StopFlag``)."""
     global _ours
-    signals = (signal.SIGINT, signal.SIGTERM)
+    # a handler set outside Python (getsignal None) could not be put back: that signal is left alone
+    signals = [sig for sig in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(sig) is not None]
     previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in signals}
     try:
         with contextlib.chdir(LAB.parent):  # this process's, for the few milliseconds of the start
             _SERVER.ensure_running()
     finally:
         for sig, handler in previous.items():
-            if handler is not None:  # None: a handler set outside Python, which it cannot put back
-                signal.signal(sig, handler)
+            signal.signal(sig, handler)
     _ours = _SERVER._forkserver_pid
 
 
