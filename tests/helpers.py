@@ -111,13 +111,21 @@ def write_run(root, algorithm, seed, returns, total_steps, status="completed", g
     return folder
 
 
+def dead(pid: int) -> bool:
+    """Whether process ``pid`` has ended (gone, or a zombie not yet reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z"
+    except OSError:
+        return True
+
+
 class Command:
     """A command started by ``start``, as ``subprocess.Popen`` shows one: its ``pid``, ``send_signal``,
     ``kill``, ``poll``, ``wait`` (``subprocess.TimeoutExpired`` if it lives on), ``returncode``, and
     what it printed (``stdout.read()``, ``stderr.read()``) once it has ended."""
 
     def __init__(self, process, output: Path) -> None:
-        self._process, self._output = process, output
+        self._process = process
         self.stdout = SimpleNamespace(read=lambda: (output / "stdout").read_text())
         self.stderr = SimpleNamespace(read=lambda: (output / "stderr").read_text())
         weakref.finalize(self, _end, process, output)  # a test that failed leaves none behind
@@ -178,7 +186,7 @@ def _command(argv: list[str], output: Path, new_session: bool, environment: dict
 
 def start(script: str, results: Path, *extra: str, new_session: bool = False) -> Command:
     """``python <script> --results-dir results --quiet extra...`` in the background, a process of its
-    own (``launch``). With ``new_session``, in a process group of its own (to signal it and its
+    own (``launch_command``). With ``new_session``, in a process group of its own (to signal it and its
     workers, as a terminal does)."""
     return launch_command([script, "--results-dir", str(results), "--quiet", *extra], new_session=new_session)
 

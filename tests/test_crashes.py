@@ -20,6 +20,7 @@ import torch
 from helpers import (
     Command,
     children,
+    dead,
     folder_of,
     launch_command,
     read_json,
@@ -197,14 +198,6 @@ def test_a_worker_killed_in_the_middle_of_a_message_leaves_the_others_to_complet
     else:
         assert proc.returncode == 1 and seed_42["status"] == "interrupted", stderr
         assert f"{folder.name} seed 42: interrupted: its worker process died (exit code -9)" in stderr, stderr
-
-
-def dead(pid: int) -> bool:
-    """Whether process ``pid`` has ended (gone, or a zombie not yet reaped)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z"
-    except OSError:
-        return True
 
 
 def test_a_killed_command_takes_its_workers_with_it_and_resumes_exactly(tmp_path, uninterrupted, capsys):

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import children, folder_of, read_json, run_in_process, start
+from helpers import children, dead, folder_of, read_json, run_in_process, start
 
 import a2c
 
@@ -115,7 +115,7 @@ def test_a_server_that_died_between_two_starts_is_restarted_from_the_project(tmp
         "from pathlib import Path\nPath(__file__).with_name('imported').touch()\n")
     monkeypatch.chdir(tmp_path)
     os.kill(first, signal.SIGKILL)
-    while Path(f"/proc/{first}/stat").read_text().split()[2] != "Z":  # dead, not yet waited for
+    while not dead(first):  # a zombie: this process has not waited for it
         time.sleep(0.01)
     process = context.Process(target=os.getpid)
     process.start()
