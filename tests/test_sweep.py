@@ -99,22 +99,29 @@ def ray_cluster(tmp_path_factory):
 
 def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path, ray_cluster, capsys):
     cluster, _, node = ray_cluster  # node: the Ray tasks' temporary folders, where runs write until they end
-    # 30,000 steps, interrupted after 20 episodes (a few hundred steps): the SIGINT lands long before
-    # the end even on an idle core, where 12,000 steps once ended before it
-    flags = ["a2c", "--grid", "n_step=1,5", "--runs", "1", "--total-steps", "30000", "--quiet"]
+    # on the slow environment (episodes of 500 steps, about 0.55 s each, asleep), 12 episodes a run:
+    # the SIGINT lands after each run's second episode, long before the end even when one node's
+    # task starts seconds before the other's (on CartPole, a run of 30,000 steps once ended before
+    # the other's second began, on an idle machine)
+    flags = ["a2c", "--grid", "n_step=1,5", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "1",
+             "--total-steps", "6000", "--eval-every", "0", "--final-eval-episodes", "1", "--quiet"]
+    # the same sweep here, never interrupted, beside it (asleep too): the rows to resume to
+    never_interrupted = launch_command(["sweep.py", *flags, "--results-dir", str(tmp_path / "local"),
+                                        "--workers", "2"])
     proc = launch_command(["sweep.py", *flags, "--ray", cluster.address, "--results-dir",
                            str(tmp_path / "ray")])  # a command of its own, to interrupt
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
-        csvs = list(node.glob("*/CartPole-v1/*/seed_42.csv"))
-        if len(csvs) == 2 and all(p.read_text().count("\n") > 20 for p in csvs):
+        csvs = list(node.glob("*/tests.slow_env:SlowCartPole-v0/*/seed_42.csv"))
+        if len(csvs) == 2 and all(p.read_text().count("\n") > 2 for p in csvs):
             break
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
     stderr = proc.stderr.read()
     assert proc.returncode == 130, stderr
-    root = tmp_path / "ray" / "sweeps" / "a2c-total_steps=30000-n_step" / "CartPole-v1"
+    name = "a2c-eval_every=0,final_eval_episodes=1,total_steps=6000-n_step"
+    root = tmp_path / "ray" / "sweeps" / name / "tests.slow_env:SlowCartPole-v0"
     interrupted_at = {}
     for setting in ("n_step=1", "n_step=5"):
         info = read_json(root / setting / "seed_42.json")
@@ -122,21 +129,23 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         assert info["numerics"]["kernels_compiled"] == []  # from the cache shipped with the project
         rows = read_rows(root / setting / "seed_42.csv")
-        assert len(rows) == info["episodes"] > 20 and int(rows[-1]["env_steps"]) < 30000
-    # the same command (here, in this process) resumes on Ray; the rows are those of a local sweep
-    # never interrupted
+        assert len(rows) == info["episodes"] >= 2 and int(rows[-1]["env_steps"]) < 6000
+    # the same command (here, in this process) resumes on Ray; the rows are those of the local sweep
     capsys.readouterr()
     assert sweep.main([*flags, "--ray", cluster.address, "--results-dir", str(tmp_path / "ray")]) == 0
     resumed = capsys.readouterr().err
     assert "resuming" in resumed, resumed
-    assert sweep.main([*flags, "--results-dir", str(tmp_path / "local"), "--workers", "1"]) == 0
+    assert never_interrupted.wait(timeout=120) == 0, never_interrupted.stderr.read()
     for setting in ("n_step=1", "n_step=5"):
         info = read_json(root / setting / "seed_42.json")  # resumed where it stopped, not begun again
         assert info["status"] == "completed" and info["resumed_at_episode"] == [interrupted_at[setting]]
         assert not (root / setting / "seed_42.ckpt").exists()
-        local = tmp_path / "local" / "sweeps" / root.parent.name / "CartPole-v1" / setting / "seed_42.csv"
         ray_rows = read_rows(root / setting / "seed_42.csv")
-        assert without_wall_time(ray_rows) == without_wall_time(read_rows(local))
+        local = tmp_path / "local" / "sweeps" / name / root.name / setting
+        assert len(ray_rows) == 12
+        assert without_wall_time(ray_rows) == without_wall_time(read_rows(local / "seed_42.csv"))
+        evaluation = read_rows(root / setting / "seed_42.eval.csv")  # the final one, shipped back too
+        assert len(evaluation) == 1 and evaluation == read_rows(local / "seed_42.eval.csv")
 
 
 def test_ppos_rollouts_on_ray_give_the_local_rows(tmp_path, ray_cluster):
