@@ -102,7 +102,7 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
     # on the slow environment (episodes of 500 steps, about 0.55 s each, asleep), 12 episodes a run:
     # the SIGINT lands after each run's second episode, long before the end even when one node's
     # task starts seconds before the other's (on CartPole, a run of 30,000 steps once ended before
-    # the other's second began, on an idle machine)
+    # the other had its 20 episodes, on an idle machine)
     flags = ["a2c", "--grid", "n_step=1,5", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "1",
              "--total-steps", "6000", "--eval-every", "0", "--final-eval-episodes", "1", "--quiet"]
     # the same sweep here, never interrupted, beside it (asleep too): the rows to resume to
