@@ -99,12 +99,13 @@ def ray_cluster(tmp_path_factory):
 
 def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_path, ray_cluster, capsys):
     cluster, _, node = ray_cluster  # node: the Ray tasks' temporary folders, where runs write until they end
-    # on the slow environment (episodes of 500 steps, about 0.55 s each, asleep), 12 episodes a run:
-    # the SIGINT lands after each run's second episode, long before the end even when one node's
-    # task starts seconds before the other's (on CartPole, a run of 30,000 steps once ended before
-    # the other had its 20 episodes, on an idle machine)
+    # on the slow environment (episodes of 500 steps, about 0.6 s each, spent in time.sleep, not on a
+    # CPU), 16 episodes a run: the SIGINT lands once each run has two episodes, about 7 s before the
+    # first could end even when one node's task starts seconds before the other's (they started 0.6
+    # to 0.8 s apart here; on CartPole, a run of 30,000 steps once ended before the other had its
+    # 20 episodes, on an idle machine)
     flags = ["a2c", "--grid", "n_step=1,5", "--env-id", "tests.slow_env:SlowCartPole-v0", "--runs", "1",
-             "--total-steps", "6000", "--eval-every", "0", "--final-eval-episodes", "1", "--quiet"]
+             "--total-steps", "8000", "--eval-every", "0", "--final-eval-episodes", "1", "--quiet"]
     # the same sweep here, never interrupted, beside it (asleep too): the rows to resume to
     never_interrupted = launch_command(["sweep.py", *flags, "--results-dir", str(tmp_path / "local"),
                                         "--workers", "2"])
@@ -115,12 +116,16 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         csvs = list(node.glob("*/tests.slow_env:SlowCartPole-v0/*/seed_42.csv"))
         if len(csvs) == 2 and all(p.read_text().count("\n") > 2 for p in csvs):
             break
+        if proc.poll() is not None:  # a run ended (its task's folder gone) before the other had two
+            pytest.fail(f"the sweep ended before both runs had two episodes: {proc.stderr.read()}")
         time.sleep(0.1)
+    else:
+        pytest.fail(f"not both runs had two episodes after 300 s: {[str(p) for p in csvs]}")
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
     stderr = proc.stderr.read()
     assert proc.returncode == 130, stderr
-    name = "a2c-eval_every=0,final_eval_episodes=1,total_steps=6000-n_step"
+    name = "a2c-eval_every=0,final_eval_episodes=1,total_steps=8000-n_step"
     root = tmp_path / "ray" / "sweeps" / name / "tests.slow_env:SlowCartPole-v0"
     interrupted_at = {}
     for setting in ("n_step=1", "n_step=5"):
@@ -129,7 +134,7 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         assert info["status"] == "interrupted" and (root / setting / "seed_42.ckpt").exists()
         assert info["numerics"]["kernels_compiled"] == []  # from the cache shipped with the project
         rows = read_rows(root / setting / "seed_42.csv")
-        assert len(rows) == info["episodes"] >= 2 and int(rows[-1]["env_steps"]) < 6000
+        assert len(rows) == info["episodes"] >= 2 and int(rows[-1]["env_steps"]) < 8000
     # the same command (here, in this process) resumes on Ray; the rows are those of the local sweep
     capsys.readouterr()
     assert sweep.main([*flags, "--ray", cluster.address, "--results-dir", str(tmp_path / "ray")]) == 0
@@ -142,7 +147,7 @@ def test_ray_interrupted_sweep_keeps_its_runs_and_the_rerun_resumes_exactly(tmp_
         assert not (root / setting / "seed_42.ckpt").exists()
         ray_rows = read_rows(root / setting / "seed_42.csv")
         local = tmp_path / "local" / "sweeps" / name / root.name / setting
-        assert len(ray_rows) == 12
+        assert len(ray_rows) == 16
         assert without_wall_time(ray_rows) == without_wall_time(read_rows(local / "seed_42.csv"))
         evaluation = read_rows(root / setting / "seed_42.eval.csv")  # the final one, shipped back too
         assert len(evaluation) == 1 and evaluation == read_rows(local / "seed_42.eval.csv")
