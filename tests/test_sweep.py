@@ -188,7 +188,9 @@ def test_a_sweep_on_two_nodes_survives_losing_one_and_gives_the_local_rows(tmp_p
     assert ray_tasks_on(worker), "no task ever ran on the worker node"
     cluster.remove_node(worker, allow_graceful=False)
     proc.wait(timeout=300)
-    assert proc.returncode == 0, proc.stderr.read()
+    stderr = proc.stderr.read()
+    assert proc.returncode == 0, stderr
+    assert "WARNING" not in stderr, stderr  # none of Ray's warnings reaches the user
     name = "a2c-eval_every=0,final_eval_episodes=0,total_steps=1000-lr"  # what SLOW_GRID's fixed flags name
     root = tmp_path / "ray" / "sweeps" / name / "tests.slow_env:SlowCartPole-v0"
     local = tmp_path / "local" / "sweeps" / name / "tests.slow_env:SlowCartPole-v0"

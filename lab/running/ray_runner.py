@@ -32,8 +32,9 @@ RAY_MISSING = "--ray needs Ray, which is not installed: pip install -r requireme
 
 KERNEL_CACHE = "lab/__pycache__/kernels.*.nb[ic]"  # numba's cache of lab/kernels.py's loops
 # Ray's own switches for what it ships: by default it drops what .gitignore lists, and __pycache__
-# whole; here shipped_excludes() says all of it (ray_constants, Ray 2.60)
-RAY_PACKAGING = {"RAY_RUNTIME_ENV_IGNORE_GITIGNORE": "1", "RAY_OVERRIDE_RUNTIME_ENV_DEFAULT_EXCLUDES": ".git"}
+# and .git whole; here shipped_excludes() says all of it (ray_constants, Ray 2.60). Ray warns of each
+# default that is in the folder (".git is now ignored by default"): none is left to warn of
+RAY_PACKAGING = {"RAY_RUNTIME_ENV_IGNORE_GITIGNORE": "1", "RAY_OVERRIDE_RUNTIME_ENV_DEFAULT_EXCLUDES": ""}
 
 
 def shipped_excludes() -> list[str]:
