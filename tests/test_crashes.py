@@ -12,6 +12,7 @@ import argparse
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -268,6 +269,38 @@ def test_a_second_ctrl_c_ends_at_once_with_whole_csvs(tmp_path, workers):
         assert csv.read_text().endswith("\n")
         rows = read_rows(csv)  # it ended within an episode: the JSON counts the rows before it
         assert len(rows) == info["episodes"] and int(rows[-1]["env_steps"]) == info["env_steps"]
+
+
+def test_a_worker_that_ends_as_the_stop_is_passed_on_does_not_fail_the_command(tmp_path, monkeypatch):
+    """A Ctrl-C reaches the workers from the terminal too: one may have ended between the command's
+    look at it and its SIGTERM, which then finds no such process. The command still ends with 130,
+    not in a traceback (CI caught it so). Here every SIGTERM to a worker is delivered and then
+    reported as finding no process."""
+    real_kill = os.kill
+
+    def kill(pid: int, sig: int) -> None:
+        real_kill(pid, sig)
+        if sig == signal.SIGTERM and pid != os.getpid():
+            raise ProcessLookupError(3, "No such process")
+
+    monkeypatch.setattr(os, "kill", kill)
+    env_id = "tests.slow_env:SlowCartPole-v0"
+    flags = ["--env-id", env_id, "--total-steps", "100000", "--runs", "2", "--workers", "2", "--quiet",
+             "--results-dir", str(tmp_path)]
+    folder = tmp_path / env_id / "a2c-total_steps=100000"
+
+    def press_ctrl_c() -> None:  # once both runs have an episode
+        wait_for_rows([folder / "seed_42.csv", folder / "seed_43.csv"], 1)
+        real_kill(os.getpid(), signal.SIGINT)
+
+    ctrl_c = threading.Thread(target=press_ctrl_c)
+    ctrl_c.start()
+    try:
+        assert run_in_process(a2c, *flags) == 130
+    finally:
+        ctrl_c.join()
+    for seed in (42, 43):
+        assert read_json(folder / f"seed_{seed}.json")["status"] == "interrupted"
 
 
 def test_a_ctrl_c_while_a_stopped_command_ends_does_not_kill_it(monkeypatch):

@@ -13,7 +13,6 @@ from lab.running.signals import StopFlag, die_with
 import contextlib
 import json
 import multiprocessing as mp
-import os
 import signal
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -120,8 +119,8 @@ def _run_in_processes(jobs: list[Job], tasks: list[list[int]], workers: int, sto
         while open_channels:
             if stop() and forwarded < min(stop.count, 2):  # a signal to this process stops the workers too
                 for process in channels.values():
-                    if process.is_alive() and process.pid is not None:
-                        os.kill(process.pid, signal.SIGTERM)
+                    if process.is_alive():  # a worker that ends meanwhile is left alone (no such process)
+                        process.terminate()
                 forwarded += 1
             for channel in wait(list(open_channels), timeout=0.2):
                 try:
