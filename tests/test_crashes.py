@@ -284,10 +284,9 @@ def test_a_worker_that_ends_as_the_stop_is_passed_on_does_not_fail_the_command(t
             raise ProcessLookupError(3, "No such process")
 
     monkeypatch.setattr(os, "kill", kill)
-    env_id = "tests.slow_env:SlowCartPole-v0"
-    flags = ["--env-id", env_id, "--total-steps", "100000", "--runs", "2", "--workers", "2", "--quiet",
-             "--results-dir", str(tmp_path)]
-    folder = tmp_path / env_id / "a2c-total_steps=100000"
+    flags = ["--env-id", "tests.slow_env:SlowCartPole-v0", "--total-steps", "100000", "--runs", "2",
+             "--workers", "2", "--quiet", "--results-dir", str(tmp_path)]
+    folder = folder_of(a2c, tmp_path, *flags)
 
     def press_ctrl_c() -> None:  # once both runs have an episode
         wait_for_rows([folder / "seed_42.csv", folder / "seed_43.csv"], 1)
